@@ -1,0 +1,1 @@
+//! # cgps-coordinator (filled by its issue)

@@ -1,0 +1,204 @@
+//! The linear-Gaussian trajectory distribution q(τ) of Section 3.1.
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::check;
+use crate::error::{CoreError, Result};
+
+/// The initial-state distribution p(x_1) = N(mean, cov) of one condition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "InitialStateParts")]
+pub struct InitialState {
+    mean: DVector<f64>,
+    cov: DMatrix<f64>,
+}
+
+#[derive(Deserialize)]
+struct InitialStateParts {
+    mean: DVector<f64>,
+    cov: DMatrix<f64>,
+}
+
+impl TryFrom<InitialStateParts> for InitialState {
+    type Error = CoreError;
+    fn try_from(p: InitialStateParts) -> Result<Self> {
+        Self::new(p.mean, p.cov)
+    }
+}
+
+impl InitialState {
+    /// Checks that `cov` is n×n, symmetric positive semidefinite, and everything is finite.
+    pub fn new(mean: DVector<f64>, cov: DMatrix<f64>) -> Result<Self> {
+        let n = mean.len();
+        check::vector(|| "initial.mean".into(), &mean, n)?;
+        check::matrix(|| "initial.cov".into(), &cov, n, n)?;
+        check::psd("initial.cov", 0, &cov)?;
+        Ok(Self { mean, cov })
+    }
+
+    /// A point mass at `mean` (zero covariance).
+    pub fn deterministic(mean: DVector<f64>) -> Result<Self> {
+        let n = mean.len();
+        Self::new(mean, DMatrix::zeros(n, n))
+    }
+
+    /// The mean of x_1.
+    pub fn mean(&self) -> &DVector<f64> {
+        &self.mean
+    }
+
+    /// The covariance of x_1 (this is S_1).
+    pub fn cov(&self) -> &DMatrix<f64> {
+        &self.cov
+    }
+}
+
+/// A Gaussian trajectory distribution q(τ) with linear feedback:
+/// u_t = û_t + K_t (x_t − x̂_t) + ε_t, ε_t ~ N(0, A_t), and state marginals q(x_t) = N(x̂_t, S_t).
+///
+/// Time steps are `t = 0..T`: T states x_0..x_{T−1} and T actions, the cost being
+/// Σ_t ℓ_t(x_t, u_t). Every field is checked at construction (shapes, finiteness, A_t SPD,
+/// S_t PSD), so a value of this type is always usable by the solvers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "TrajectoryParts", into = "TrajectoryParts")]
+pub struct TrajectoryDistribution {
+    x_hat: Vec<DVector<f64>>,
+    u_hat: Vec<DVector<f64>>,
+    big_k: Vec<DMatrix<f64>>,
+    a_cov: Vec<DMatrix<f64>>,
+    s_cov: Vec<DMatrix<f64>>,
+    initial: InitialState,
+}
+
+/// The unchecked fields of a [`TrajectoryDistribution`], for building one or taking it apart.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryParts {
+    /// Nominal states x̂_t, T of length n.
+    pub x_hat: Vec<DVector<f64>>,
+    /// Nominal actions û_t, T of length m.
+    pub u_hat: Vec<DVector<f64>>,
+    /// Feedback gains K_t, T of m×n (Eq. 4 and 7).
+    pub big_k: Vec<DMatrix<f64>>,
+    /// Conditional action covariances A_t, T of m×m SPD (Eq. 8).
+    pub a_cov: Vec<DMatrix<f64>>,
+    /// State marginal covariances S_t, T of n×n PSD.
+    pub s_cov: Vec<DMatrix<f64>>,
+    /// The initial-state distribution; `s_cov[0]` should equal its covariance.
+    pub initial: InitialState,
+}
+
+impl TryFrom<TrajectoryParts> for TrajectoryDistribution {
+    type Error = CoreError;
+    fn try_from(p: TrajectoryParts) -> Result<Self> {
+        Self::new(p)
+    }
+}
+
+impl From<TrajectoryDistribution> for TrajectoryParts {
+    fn from(q: TrajectoryDistribution) -> Self {
+        q.into_parts()
+    }
+}
+
+impl TrajectoryDistribution {
+    /// Checks every dimension and value; see the type's documentation.
+    pub fn new(p: TrajectoryParts) -> Result<Self> {
+        let horizon = p.x_hat.len();
+        if horizon == 0 {
+            return Err(CoreError::Empty { what: "trajectory (T = 0)".into() });
+        }
+        let n = p.initial.mean().len();
+        let m = p.u_hat.first().map(|u| u.len()).unwrap_or(0);
+        if m == 0 {
+            return Err(CoreError::DimensionMismatch {
+                what: "u_hat[0]".into(),
+                expected: "at least 1 action".into(),
+                got: "0".into(),
+            });
+        }
+        check::count("u_hat", &p.u_hat, horizon)?;
+        check::count("big_k", &p.big_k, horizon)?;
+        check::count("a_cov", &p.a_cov, horizon)?;
+        check::count("s_cov", &p.s_cov, horizon)?;
+        for t in 0..horizon {
+            check::vector(|| format!("x_hat[{t}]"), &p.x_hat[t], n)?;
+            check::vector(|| format!("u_hat[{t}]"), &p.u_hat[t], m)?;
+            check::matrix(|| format!("big_k[{t}]"), &p.big_k[t], m, n)?;
+            check::matrix(|| format!("a_cov[{t}]"), &p.a_cov[t], m, m)?;
+            check::matrix(|| format!("s_cov[{t}]"), &p.s_cov[t], n, n)?;
+            check::spd("a_cov", t, &p.a_cov[t])?;
+            check::psd("s_cov", t, &p.s_cov[t])?;
+        }
+        Ok(Self {
+            x_hat: p.x_hat,
+            u_hat: p.u_hat,
+            big_k: p.big_k,
+            a_cov: p.a_cov,
+            s_cov: p.s_cov,
+            initial: p.initial,
+        })
+    }
+
+    /// Takes the distribution apart, e.g. to modify it and rebuild it with [`Self::new`].
+    pub fn into_parts(self) -> TrajectoryParts {
+        TrajectoryParts {
+            x_hat: self.x_hat,
+            u_hat: self.u_hat,
+            big_k: self.big_k,
+            a_cov: self.a_cov,
+            s_cov: self.s_cov,
+            initial: self.initial,
+        }
+    }
+
+    /// The horizon T.
+    pub fn horizon(&self) -> usize {
+        self.x_hat.len()
+    }
+
+    /// The state dimension n.
+    pub fn state_dim(&self) -> usize {
+        self.initial.mean().len()
+    }
+
+    /// The action dimension m.
+    pub fn action_dim(&self) -> usize {
+        self.u_hat[0].len()
+    }
+
+    /// Nominal states x̂_t.
+    pub fn x_hat(&self) -> &[DVector<f64>] {
+        &self.x_hat
+    }
+
+    /// Nominal actions û_t.
+    pub fn u_hat(&self) -> &[DVector<f64>] {
+        &self.u_hat
+    }
+
+    /// Feedback gains K_t (m×n).
+    pub fn big_k(&self) -> &[DMatrix<f64>] {
+        &self.big_k
+    }
+
+    /// Conditional action covariances A_t (m×m).
+    pub fn a_cov(&self) -> &[DMatrix<f64>] {
+        &self.a_cov
+    }
+
+    /// State marginal covariances S_t (n×n).
+    pub fn s_cov(&self) -> &[DMatrix<f64>] {
+        &self.s_cov
+    }
+
+    /// The initial-state distribution.
+    pub fn initial(&self) -> &InitialState {
+        &self.initial
+    }
+
+    /// The mean action of q(u_t | x): û_t + K_t (x − x̂_t).
+    pub fn action_mean(&self, t: usize, x: &DVector<f64>) -> DVector<f64> {
+        &self.u_hat[t] + &self.big_k[t] * (x - &self.x_hat[t])
+    }
+}

@@ -1,0 +1,1 @@
+//! # cgps-proto (filled by its issue)

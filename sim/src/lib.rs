@@ -1,0 +1,1 @@
+//! # cgps-sim (filled by its issue)

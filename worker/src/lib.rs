@@ -1,0 +1,1 @@
+//! # cgps-worker (filled by its issue)
