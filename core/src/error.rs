@@ -70,6 +70,14 @@ pub enum CoreError {
         /// Why, with the last residual if known.
         reason: String,
     },
+    /// A state machine step was called out of order (e.g. a policy update before results).
+    #[error("out of order: {step} needs {needs}")]
+    OutOfOrder {
+        /// The step that was called.
+        step: String,
+        /// What must happen first.
+        needs: String,
+    },
     /// A stored policy or checkpoint could not be decoded.
     #[error("cannot load {what}: {reason}")]
     Format {
