@@ -72,8 +72,8 @@ services:
 
   # A one-off client, started on demand only:
   #   docker compose -f deploy/compose.yaml run --rm submit
-  # submits deploy/k8s/components/submit-example/run.toml (the same small run the Kubernetes Job submits) and
-  # streams its events until it ends.
+  # submits deploy/k8s/components/submit-example/run.toml (the small run the Kubernetes example
+  # Job submits too) and streams its events until the run ends.
   submit:
     image: cgps:local
     build:
