@@ -1,0 +1,257 @@
+//! The first (mean) backward pass of Algorithm 2, Eq. 3–5, in perturbation coordinates.
+//!
+//! With δx = x − x̂_t and δu = u − û_t, the pass minimizes the quadratic model
+//! Q(δx, δu) + (λ_t/2)(δu − δμ_t − μπ_x,t δx)ᵀ A_t⁻¹ (δu − δμ_t − μπ_x,t δx), where
+//! δμ_t = μπ(x̂_t) − û_t is the policy's mean relative to the nominal action (the paper writes
+//! μπ(x̂_t) because it takes û = 0). The minimizer is δu = k_t + K_t δx with
+//!
+//! - H = Q_uu + λ A⁻¹ (+ μ I, Levenberg–Marquardt)
+//! - k_t = −H⁻¹ (Q_u − λ A⁻¹ δμ_t)                                            (Eq. 3)
+//! - K_t = −H⁻¹ (Q_ux − λ A⁻¹ μπ_x,t)                                          (Eq. 4)
+//! - L_x = Q_x + Kᵀ Q_u + Kᵀ Q_uu k + Q_xu k + λ (K − μπ_x)ᵀ A⁻¹ (k − δμ)      (Eq. 5)
+//! - L_xx = Q_xx + Kᵀ Q_ux + Q_xu K + Kᵀ Q_uu K + λ (K − μπ_x)ᵀ A⁻¹ (K − μπ_x)  (Eq. 5)
+//!
+//! Q is built from the expansion at the nominal and L_x,t+1, L_xx,t+1. The nominal need not
+//! be dynamics-consistent: the defect d_t = f(x̂_t, û_t) − x̂_{t+1} enters Q_x and Q_u through
+//! L_x,t+1 + L_xx,t+1 d_t. With λ = 0 this is the iLQG/DDP backward pass.
+//!
+//! Every buffer is allocated once per pass ([`MeanPassWorkspace`]), never per time step.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::linear_dynamics::LinearDynamics;
+use crate::quadratic_cost::QuadraticCost;
+
+use super::dense;
+
+/// The policy terms of the mean pass at every time step: λ_t, A_t⁻¹, μπ_t (the policy mean to
+/// compare with û_t, absolute) and μπ_x,t.
+#[derive(Debug, Clone, Copy)]
+pub struct PolicyPull<'a> {
+    /// λ_t ≥ 0, T entries.
+    pub lambda: &'a [f64],
+    /// A_t⁻¹, T of m×m.
+    pub a_inv: &'a [DMatrix<f64>],
+    /// μπ at x̂_t (or its Monte-Carlo counterpart), T of length m.
+    pub mu: &'a [DVector<f64>],
+    /// μπ_x at x̂_t (or its Monte-Carlo average), T of m×n.
+    pub mu_x: &'a [DMatrix<f64>],
+}
+
+/// The result of a mean pass: the step δu_t = k_t + K_t δx_t and the predicted change of the
+/// objective for a step α: `alpha * dv[0] + alpha² * dv[1]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeanPass {
+    /// Feedforward k_t, T of length m (Eq. 3).
+    pub k: Vec<DVector<f64>>,
+    /// Feedback K_t, T of m×n (Eq. 4).
+    pub big_k: Vec<DMatrix<f64>>,
+    /// Σ_t k_tᵀ g_t and Σ_t ½ k_tᵀ (Q_uu + λA⁻¹) k_t, with g_t = Q_u − λ A⁻¹ δμ.
+    pub dv: [f64; 2],
+}
+
+/// The pass failed because H was not positive definite at time step `t`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NotPositiveDefiniteAt {
+    /// The time step.
+    pub t: usize,
+}
+
+/// Work buffers of one mean pass, sized for n states and m actions.
+#[derive(Debug, Clone)]
+pub struct MeanPassWorkspace {
+    v_x: DVector<f64>,
+    v_xx: DMatrix<f64>,
+    vd: DVector<f64>,
+    q_x: DVector<f64>,
+    q_u: DVector<f64>,
+    q_xx: DMatrix<f64>,
+    q_ux: DMatrix<f64>,
+    q_uu: DMatrix<f64>,
+    q_ux_t: DMatrix<f64>,
+    f_x_t: DMatrix<f64>,
+    f_u_t: DMatrix<f64>,
+    v_f_x: DMatrix<f64>,
+    v_f_u: DMatrix<f64>,
+    h: DMatrix<f64>,
+    chol: DMatrix<f64>,
+    g: DMatrix<f64>,
+    g_u: DVector<f64>,
+    k_t: DMatrix<f64>,
+    w: DMatrix<f64>,
+    w_u: DVector<f64>,
+    diff: DMatrix<f64>,
+    diff_t: DMatrix<f64>,
+    a_inv_diff: DMatrix<f64>,
+    mu_gap: DVector<f64>,
+    a_inv_gap: DVector<f64>,
+    defect: DVector<f64>,
+}
+
+impl MeanPassWorkspace {
+    /// Buffers for n states and m actions.
+    pub fn new(n: usize, m: usize) -> Self {
+        Self {
+            v_x: DVector::zeros(n),
+            v_xx: DMatrix::zeros(n, n),
+            vd: DVector::zeros(n),
+            q_x: DVector::zeros(n),
+            q_u: DVector::zeros(m),
+            q_xx: DMatrix::zeros(n, n),
+            q_ux: DMatrix::zeros(m, n),
+            q_uu: DMatrix::zeros(m, m),
+            q_ux_t: DMatrix::zeros(n, m),
+            f_x_t: DMatrix::zeros(n, n),
+            f_u_t: DMatrix::zeros(m, n),
+            v_f_x: DMatrix::zeros(n, n),
+            v_f_u: DMatrix::zeros(n, m),
+            h: DMatrix::zeros(m, m),
+            chol: DMatrix::zeros(m, m),
+            g: DMatrix::zeros(m, n),
+            g_u: DVector::zeros(m),
+            k_t: DMatrix::zeros(n, m),
+            w: DMatrix::zeros(m, n),
+            w_u: DVector::zeros(m),
+            diff: DMatrix::zeros(m, n),
+            diff_t: DMatrix::zeros(n, m),
+            a_inv_diff: DMatrix::zeros(m, n),
+            mu_gap: DVector::zeros(m),
+            a_inv_gap: DVector::zeros(m),
+            defect: DVector::zeros(n),
+        }
+    }
+}
+
+/// Runs the mean backward pass with Levenberg–Marquardt regularization `mu_reg` (added to the
+/// diagonal of H). Shapes must already be consistent (checked by the callers); `x_hat`, `u_hat`
+/// are the nominal the expansions were taken at.
+pub fn mean_pass(
+    lin: &LinearDynamics,
+    quad: &QuadraticCost,
+    x_hat: &[DVector<f64>],
+    u_hat: &[DVector<f64>],
+    pull: Option<&PolicyPull<'_>>,
+    mu_reg: f64,
+    ws: &mut MeanPassWorkspace,
+) -> Result<MeanPass, NotPositiveDefiniteAt> {
+    let horizon = quad.len();
+    let (n, m) = (x_hat[0].len(), u_hat[0].len());
+    let mut out = MeanPass {
+        k: vec![DVector::zeros(m); horizon],
+        big_k: vec![DMatrix::zeros(m, n); horizon],
+        dv: [0.0, 0.0],
+    };
+    ws.v_x.fill(0.0);
+    ws.v_xx.fill(0.0);
+    for t in (0..horizon).rev() {
+        let l = &quad.terms()[t];
+        build_q(ws, lin, l, x_hat, u_hat, t);
+        // H and the gradients g = Q_ux − λA⁻¹μπ_x, g_u = Q_u − λA⁻¹δμ.
+        ws.h.copy_from(&ws.q_uu);
+        dense::add_diagonal(&mut ws.h, mu_reg);
+        ws.g.copy_from(&ws.q_ux);
+        ws.g_u.copy_from(&ws.q_u);
+        let lambda = pull.map_or(0.0, |p| p.lambda[t]);
+        if let Some(p) = pull.filter(|_| lambda > 0.0) {
+            ws.h.zip_apply(&p.a_inv[t], |h, a| *h += lambda * a);
+            ws.g.gemm(-lambda, &p.a_inv[t], &p.mu_x[t], 1.0);
+            ws.mu_gap.copy_from(&p.mu[t]);
+            ws.mu_gap -= &u_hat[t];
+            ws.g_u.gemv(-lambda, &p.a_inv[t], &ws.mu_gap, 1.0);
+        }
+        if !dense::cholesky_into(&ws.h, &mut ws.chol) {
+            return Err(NotPositiveDefiniteAt { t });
+        }
+        let big_k = &mut out.big_k[t];
+        big_k.copy_from(&ws.g);
+        dense::cholesky_solve_in_place(&ws.chol, big_k);
+        big_k.neg_mut();
+        let k = &mut out.k[t];
+        k.copy_from(&ws.g_u);
+        dense::cholesky_solve_vec_in_place(&ws.chol, k);
+        k.neg_mut();
+        out.dv[0] += k.dot(&ws.g_u);
+        ws.w_u.gemv(1.0, &ws.h, k, 0.0);
+        out.dv[1] += 0.5 * k.dot(&ws.w_u);
+        value_update(ws, big_k, k, pull.filter(|_| lambda > 0.0), lambda, u_hat, t);
+    }
+    Ok(out)
+}
+
+/// Q_x, Q_u, Q_xx, Q_ux, Q_uu at t from ℓ_t and (v_x, v_xx) of t + 1.
+pub(crate) fn build_q(
+    ws: &mut MeanPassWorkspace,
+    lin: &LinearDynamics,
+    l: &crate::cost::CostDerivatives,
+    x_hat: &[DVector<f64>],
+    u_hat: &[DVector<f64>],
+    t: usize,
+) {
+    ws.q_x.copy_from(&l.l_x);
+    ws.q_u.copy_from(&l.l_u);
+    ws.q_xx.copy_from(&l.l_xx);
+    ws.q_ux.copy_from(&l.l_ux);
+    ws.q_uu.copy_from(&l.l_uu);
+    if t + 1 >= x_hat.len() {
+        return;
+    }
+    let (f_x, f_u) = (&lin.f_x()[t], &lin.f_u()[t]);
+    // d_t = f_x x̂ + f_u û + f_c − x̂_{t+1}.
+    ws.defect.copy_from(&lin.f_c()[t]);
+    ws.defect.gemv(1.0, f_x, &x_hat[t], 1.0);
+    ws.defect.gemv(1.0, f_u, &u_hat[t], 1.0);
+    ws.defect -= &x_hat[t + 1];
+    ws.vd.copy_from(&ws.v_x);
+    ws.vd.gemv(1.0, &ws.v_xx, &ws.defect, 1.0);
+    f_x.transpose_to(&mut ws.f_x_t);
+    f_u.transpose_to(&mut ws.f_u_t);
+    ws.q_x.gemv(1.0, &ws.f_x_t, &ws.vd, 1.0);
+    ws.q_u.gemv(1.0, &ws.f_u_t, &ws.vd, 1.0);
+    ws.v_f_x.gemm(1.0, &ws.v_xx, f_x, 0.0);
+    ws.q_xx.gemm(1.0, &ws.f_x_t, &ws.v_f_x, 1.0);
+    ws.q_ux.gemm(1.0, &ws.f_u_t, &ws.v_f_x, 1.0);
+    ws.v_f_u.gemm(1.0, &ws.v_xx, f_u, 0.0);
+    ws.q_uu.gemm(1.0, &ws.f_u_t, &ws.v_f_u, 1.0);
+    dense::symmetrize(&mut ws.q_xx);
+    dense::symmetrize(&mut ws.q_uu);
+}
+
+/// L_x and L_xx of Eq. 5 for the gains (k, K), written into (v_x, v_xx).
+fn value_update(
+    ws: &mut MeanPassWorkspace,
+    big_k: &DMatrix<f64>,
+    k: &DVector<f64>,
+    pull: Option<&PolicyPull<'_>>,
+    lambda: f64,
+    u_hat: &[DVector<f64>],
+    t: usize,
+) {
+    // W = Q_uu K + Q_ux, w_u = Q_uu k + Q_u: then Kᵀ Q_uu K + Kᵀ Q_ux = Kᵀ W.
+    ws.w.copy_from(&ws.q_ux);
+    ws.w.gemm(1.0, &ws.q_uu, big_k, 1.0);
+    ws.w_u.copy_from(&ws.q_u);
+    ws.w_u.gemv(1.0, &ws.q_uu, k, 1.0);
+    big_k.transpose_to(&mut ws.k_t);
+    ws.q_ux.transpose_to(&mut ws.q_ux_t);
+    ws.v_x.copy_from(&ws.q_x);
+    ws.v_x.gemv(1.0, &ws.k_t, &ws.w_u, 1.0);
+    ws.v_x.gemv(1.0, &ws.q_ux_t, k, 1.0);
+    ws.v_xx.copy_from(&ws.q_xx);
+    ws.v_xx.gemm(1.0, &ws.k_t, &ws.w, 1.0);
+    ws.v_xx.gemm(1.0, &ws.q_ux_t, big_k, 1.0);
+    if let Some(p) = pull {
+        // λ Dᵀ A⁻¹ D and λ Dᵀ A⁻¹ (k − δμ), D = K − μπ_x.
+        ws.diff.copy_from(big_k);
+        ws.diff -= &p.mu_x[t];
+        ws.diff.transpose_to(&mut ws.diff_t);
+        ws.a_inv_diff.gemm(1.0, &p.a_inv[t], &ws.diff, 0.0);
+        ws.v_xx.gemm(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0);
+        // k − δμ = k − (μπ − û).
+        ws.mu_gap.copy_from(k);
+        ws.mu_gap -= &p.mu[t];
+        ws.mu_gap += &u_hat[t];
+        ws.a_inv_gap.gemv(1.0, &p.a_inv[t], &ws.mu_gap, 0.0);
+        ws.v_x.gemv(lambda, &ws.diff_t, &ws.a_inv_gap, 1.0);
+    }
+    dense::symmetrize(&mut ws.v_xx);
+}

@@ -1,0 +1,129 @@
+//! The closed-form solution of Eq. 8, `A Q A + (λ − 1) A − λ M = 0`, for the conditional
+//! action covariance A_t (DESIGN.md §3).
+//!
+//! With the Cholesky factorization Q = L Lᵀ and B = Lᵀ A L the equation becomes
+//! B² + (λ − 1) B − λ C = 0 with C = Lᵀ M L symmetric PSD, so B shares the eigenvectors of C:
+//! C = V diag(c) Vᵀ gives B = V diag(b) Vᵀ with b_i the positive root
+//! b_i = ((1 − λ) + sqrt((λ − 1)² + 4 λ c_i)) / 2, and A = L⁻ᵀ B L⁻¹.
+//! One symmetric eigendecomposition of an m×m matrix replaces a generic CARE solver.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::check;
+use crate::error::{CoreError, Result};
+
+use super::dense;
+
+/// Solves Eq. 8 for A given Q = Q_uu (m×m SPD), M (m×m symmetric PSD) and λ ≥ 0.
+///
+/// λ = 0 gives A = Q⁻¹ (maximum-entropy LQG); λ → ∞ gives A → M. For λ > 1 the solution is
+/// singular wherever M is, which is reported as [`CoreError::NotPositiveDefinite`] on
+/// `"a_cov"`; callers keep M positive definite by flooring Σπ.
+pub fn solve(q_uu: &DMatrix<f64>, m: &DMatrix<f64>, lambda: f64) -> Result<DMatrix<f64>> {
+    let dim = q_uu.nrows();
+    check::matrix(|| "eq8 q_uu".into(), q_uu, dim, dim)?;
+    check::matrix(|| "eq8 m".into(), m, dim, dim)?;
+    if !(lambda.is_finite() && lambda >= 0.0) {
+        return Err(CoreError::InvalidParameter {
+            name: "lambda".into(),
+            reason: format!("must be finite and >= 0, got {lambda}"),
+        });
+    }
+    check::spd("eq8 q_uu", 0, q_uu)?;
+    check::psd("eq8 m", 0, m)?;
+    let mut solver = Eq8Solver::new(dim);
+    solver.factor(q_uu, 0)?;
+    let mut a = DMatrix::zeros(dim, dim);
+    let mut a_inv = DMatrix::zeros(dim, dim);
+    solver.solve_into(m, lambda, 0, &mut a, &mut a_inv)?;
+    Ok(a)
+}
+
+/// The positive root of b² + (λ − 1) b − λ c = 0, computed without cancellation.
+///
+/// For λ ≥ 1 the textbook form subtracts two numbers of size ≈ λ, so the root is taken from
+/// the product of roots (−λc) and the other, cancellation-free root instead.
+pub fn positive_root(lambda: f64, c: f64) -> f64 {
+    let c = c.max(0.0);
+    let s = ((lambda - 1.0) * (lambda - 1.0) + 4.0 * lambda * c).sqrt();
+    if lambda <= 1.0 { 0.5 * ((1.0 - lambda) + s) } else { 2.0 * lambda * c / (s + lambda - 1.0) }
+}
+
+/// Eq. 8 with preallocated buffers, for the covariance pass: Q is factored once per time step
+/// ([`Self::factor`]) and the equation is then solved for several M ([`Self::solve_into`]).
+#[derive(Debug, Clone)]
+pub struct Eq8Solver {
+    l: DMatrix<f64>,
+    l_inv: DMatrix<f64>,
+    c: DMatrix<f64>,
+    tmp: DMatrix<f64>,
+    values: DVector<f64>,
+    vectors: DMatrix<f64>,
+    w: DMatrix<f64>,
+    b: DVector<f64>,
+}
+
+impl Eq8Solver {
+    /// Buffers for m×m problems.
+    pub fn new(dim: usize) -> Self {
+        Self {
+            l: DMatrix::zeros(dim, dim),
+            l_inv: DMatrix::zeros(dim, dim),
+            c: DMatrix::zeros(dim, dim),
+            tmp: DMatrix::zeros(dim, dim),
+            values: DVector::zeros(dim),
+            vectors: DMatrix::zeros(dim, dim),
+            w: DMatrix::zeros(dim, dim),
+            b: DVector::zeros(dim),
+        }
+    }
+
+    /// Factors Q = L Lᵀ; an error names the time step `t` when Q is not positive definite.
+    pub fn factor(&mut self, q_uu: &DMatrix<f64>, t: usize) -> Result<()> {
+        if !dense::cholesky_into(q_uu, &mut self.l) {
+            return Err(CoreError::NotPositiveDefinite { what: "q_uu (Eq. 8)".into(), t });
+        }
+        dense::lower_inverse_into(&self.l, &mut self.l_inv);
+        Ok(())
+    }
+
+    /// Solves Eq. 8 for the Q of the last [`Self::factor`], writing A and A⁻¹.
+    pub fn solve_into(
+        &mut self,
+        m: &DMatrix<f64>,
+        lambda: f64,
+        t: usize,
+        a: &mut DMatrix<f64>,
+        a_inv: &mut DMatrix<f64>,
+    ) -> Result<()> {
+        // C = Lᵀ M L.
+        self.tmp.gemm(1.0, m, &self.l, 0.0);
+        self.l.tr_mul_to(&self.tmp, &mut self.c);
+        dense::symmetrize(&mut self.c);
+        if !dense::jacobi_eigen(&mut self.c, &mut self.values, &mut self.vectors) {
+            return Err(CoreError::NoConvergence {
+                solver: "Eq. 8 eigendecomposition".into(),
+                reason: format!("Jacobi sweeps did not converge at t = {t}"),
+            });
+        }
+        let scale = self.values.amax().max(f64::MIN_POSITIVE);
+        for i in 0..self.b.len() {
+            let c_i = self.values[i];
+            if c_i < -1e-9 * scale {
+                return Err(CoreError::NotPositiveDefinite { what: "m (Eq. 8)".into(), t });
+            }
+            self.b[i] = positive_root(lambda, c_i);
+            if !(self.b[i] > 0.0 && self.b[i].is_finite()) {
+                return Err(CoreError::NotPositiveDefinite { what: "a_cov (Eq. 8)".into(), t });
+            }
+        }
+        // A = L⁻ᵀ V diag(b) Vᵀ L⁻¹ = W diag(b) Wᵀ with W = L⁻ᵀ V.
+        self.l_inv.tr_mul_to(&self.vectors, &mut self.w);
+        dense::scaled_outer_into(&self.w, &self.b, a);
+        // A⁻¹ = L V diag(1/b) Vᵀ Lᵀ.
+        self.w.gemm(1.0, &self.l, &self.vectors, 0.0);
+        self.b.apply(|b| *b = 1.0 / *b);
+        dense::scaled_outer_into(&self.w, &self.b, a_inv);
+        Ok(())
+    }
+}
