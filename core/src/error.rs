@@ -86,6 +86,14 @@ pub enum CoreError {
         /// What is wrong with it.
         reason: String,
     },
+    /// Reading or writing a file failed.
+    #[error("i/o error on {path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's description.
+        message: String,
+    },
 }
 
 /// Shorthand for results in this crate.

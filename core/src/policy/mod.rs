@@ -1,1 +1,20 @@
-//! (filled by its issue)
+//! The Gaussian MLP policy π_θ(u | x) = N(μπ(x), Σπ) (Section 3.2).
+//!
+//! | file | what it holds |
+//! |---|---|
+//! | `config.rs` | [`PolicyConfig`]: widths, initial and minimum σ |
+//! | `softplus.rs` | the overflow-free softplus and its slope |
+//! | `mlp.rs` | [`GaussianMlpPolicy`]: parameters, normalization, μπ, ∂μπ/∂x |
+//! | `batch.rs` | the batched forward/backward pass used by the fit |
+//! | `format.rs` | the versioned save format, [`POLICY_FORMAT`] version [`POLICY_FORMAT_VERSION`] |
+
+mod batch;
+mod config;
+mod format;
+mod mlp;
+pub mod softplus;
+
+pub(crate) use batch::BatchPass;
+pub use config::{MAX_HIDDEN_WIDTH, PolicyConfig};
+pub use format::{POLICY_FORMAT, POLICY_FORMAT_VERSION};
+pub use mlp::GaussianMlpPolicy;

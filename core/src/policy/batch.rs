@@ -1,0 +1,157 @@
+//! The batched forward and backward pass of the MLP mean, one column per sample.
+//!
+//! Every layer is one matrix–matrix product over the whole batch (nalgebra's `gemm`, which
+//! hands f64 products to `matrixmultiply`). The buffers are allocated once for a capacity and
+//! reused for every evaluation of the fit objective; a smaller batch uses their first columns.
+
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
+
+use super::mlp::GaussianMlpPolicy;
+use super::softplus::softplus_and_slope;
+
+/// Scratch buffers for a batch of up to `capacity` samples of one architecture.
+#[derive(Debug, Clone)]
+pub(crate) struct BatchPass {
+    cols: usize,
+    /// Per hidden layer l: a_l = softplus(z_l), width_l × capacity.
+    act: Vec<DMatrix<f64>>,
+    /// Per hidden layer l: softplus'(z_l) = sigmoid(z_l).
+    slope: Vec<DMatrix<f64>>,
+    /// Per hidden layer l: ∂loss/∂z_l.
+    delta: Vec<DMatrix<f64>>,
+    /// μπ, m × capacity.
+    out: DMatrix<f64>,
+    /// ∂loss/∂μπ, m × capacity, filled by the caller before [`Self::backward`].
+    d_out: DMatrix<f64>,
+}
+
+impl BatchPass {
+    /// Buffers for `policy`'s widths and up to `capacity` samples.
+    pub(crate) fn new(policy: &GaussianMlpPolicy, capacity: usize) -> Self {
+        let widths = policy.widths();
+        let hidden = &widths[1..widths.len() - 1];
+        let m = widths[widths.len() - 1];
+        let bufs = || hidden.iter().map(|&w| DMatrix::zeros(w, capacity)).collect::<Vec<_>>();
+        Self {
+            cols: 0,
+            act: bufs(),
+            slope: bufs(),
+            delta: bufs(),
+            out: DMatrix::zeros(m, capacity),
+            d_out: DMatrix::zeros(m, capacity),
+        }
+    }
+
+    /// The forward pass for the normalized inputs `x` (d × cols, cols ≤ capacity).
+    pub(crate) fn forward(&mut self, policy: &GaussianMlpPolicy, x: &DMatrix<f64>) {
+        let cols = x.ncols();
+        self.cols = cols;
+        let layers = &policy.layers;
+        let hidden = layers.len() - 1;
+        for l in 0..hidden {
+            let (done, rest) = self.act.split_at_mut(l);
+            let input = if l == 0 { x.columns(0, cols) } else { done[l - 1].columns(0, cols) };
+            let layer = &layers[l];
+            let w = layer.weight.nrows();
+            rest[0].columns_mut(0, cols).gemm(1.0, &layer.weight, &input, 0.0);
+            let a = &mut rest[0].as_mut_slice()[..w * cols];
+            let s = &mut self.slope[l].as_mut_slice()[..w * cols];
+            let b = layer.bias.as_slice();
+            for (a_col, s_col) in a.chunks_exact_mut(w).zip(s.chunks_exact_mut(w)) {
+                for i in 0..w {
+                    (a_col[i], s_col[i]) = softplus_and_slope(a_col[i] + b[i]);
+                }
+            }
+        }
+        let last = &layers[hidden];
+        let m = last.weight.nrows();
+        self.out.columns_mut(0, cols).gemm(
+            1.0,
+            &last.weight,
+            &self.act[hidden - 1].columns(0, cols),
+            0.0,
+        );
+        let b = last.bias.as_slice();
+        for col in self.out.as_mut_slice()[..m * cols].chunks_exact_mut(m) {
+            for i in 0..m {
+                col[i] += b[i];
+            }
+        }
+    }
+
+    /// μπ of the last forward pass and the ∂loss/∂μπ buffer to fill, both m × cols
+    /// column-major (sample j at `[j*m .. (j+1)*m]`).
+    pub(crate) fn out_and_d_out(&mut self) -> (&[f64], &mut [f64]) {
+        let len = self.out.nrows() * self.cols;
+        (&self.out.as_slice()[..len], &mut self.d_out.as_mut_slice()[..len])
+    }
+
+    /// Back-propagates the filled ∂loss/∂μπ through the last forward pass (same `x`) and
+    /// writes ∂loss/∂θ into `grad` (layout of [`GaussianMlpPolicy::params`], overwritten).
+    pub(crate) fn backward(
+        &mut self,
+        policy: &GaussianMlpPolicy,
+        x: &DMatrix<f64>,
+        grad: &mut [f64],
+    ) {
+        let cols = self.cols;
+        let layers = &policy.layers;
+        let last = layers.len() - 1;
+        let mut offsets = Vec::with_capacity(layers.len());
+        let mut off = 0;
+        for layer in layers {
+            offsets.push(off);
+            off += layer.weight.len() + layer.bias.len();
+        }
+        let d_out = self.d_out.columns(0, cols);
+        affine_gradient(&d_out, &self.act[last - 1], cols, &mut grad[offsets[last]..]);
+        self.delta[last - 1].columns_mut(0, cols).gemm_tr(1.0, &layers[last].weight, &d_out, 0.0);
+        mul_slope(&mut self.delta[last - 1], &self.slope[last - 1], cols);
+        for l in (0..last).rev() {
+            let (below, here) = self.delta.split_at_mut(l);
+            let delta = here[0].columns(0, cols);
+            let input = if l == 0 { x } else { &self.act[l - 1] };
+            affine_gradient(&delta, input, cols, &mut grad[offsets[l]..]);
+            if l > 0 {
+                below[l - 1].columns_mut(0, cols).gemm_tr(1.0, &layers[l].weight, &delta, 0.0);
+                mul_slope(&mut below[l - 1], &self.slope[l - 1], cols);
+            }
+        }
+    }
+}
+
+/// For z = W a + b over `cols` samples: ∂/∂W = δ aᵀ and ∂/∂b = Σ_j δ_j, written at the start
+/// of `grad` (W column-major, then b).
+fn affine_gradient(
+    delta: &DMatrixView<'_, f64>,
+    input: &DMatrix<f64>,
+    cols: usize,
+    grad: &mut [f64],
+) {
+    let (rows, fan_in) = (delta.nrows(), input.nrows());
+    // aᵀ as a strided view of a's storage: no copy, matrixmultiply takes the strides.
+    let input_t = DMatrixView::from_slice_with_strides(
+        &input.as_slice()[..fan_in * cols],
+        cols,
+        fan_in,
+        fan_in,
+        1,
+    );
+    let (g_w, g_b) = grad.split_at_mut(rows * fan_in);
+    DMatrixViewMut::from_slice(g_w, rows, fan_in).gemm(1.0, delta, &input_t, 0.0);
+    let g_b = &mut g_b[..rows];
+    g_b.fill(0.0);
+    for j in 0..cols {
+        for (g, d) in g_b.iter_mut().zip(delta.column(j).iter()) {
+            *g += d;
+        }
+    }
+}
+
+/// δ ← δ ⊙ softplus'(z) over the first `cols` columns.
+fn mul_slope(delta: &mut DMatrix<f64>, slope: &DMatrix<f64>, cols: usize) {
+    let len = delta.nrows() * cols;
+    for (d, s) in delta.as_mut_slice()[..len].iter_mut().zip(&slope.as_slice()[..len]) {
+        *d *= s;
+    }
+}
