@@ -43,4 +43,6 @@ HEALTHCHECK --interval=10s --timeout=5s --start-period=10s --retries=3 \
     CMD ["cgps", "health", "127.0.0.1:50051"]
 
 ENTRYPOINT ["cgps"]
-CMD ["coordinator"]
+# The default command spells out the contract's default addresses, so `docker run cgps:local`
+# starts a coordinator and tests/tests/deploy_entrypoint.rs can run this exact line.
+CMD ["coordinator", "--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9100"]

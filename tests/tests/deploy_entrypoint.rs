@@ -1,0 +1,1124 @@
+//! The command lines of `deploy/` run for real.
+//!
+//! The Dockerfile, the compose file and the Kubernetes manifests each start `cgps` with some
+//! subcommand, flags and environment. These tests read those command lines out of the deploy
+//! files themselves, replace only what cannot exist outside a container (listen addresses, host
+//! names, container paths) with loopback ports and scratch paths, and run them against real
+//! `cgps` processes: a coordinator, a worker, the health check and `cgps submit --wait`. A
+//! renamed flag or environment variable in the binary, or a typo in a deploy file, fails here.
+//!
+//! Static cross-checks ride along: the ports in probes, Services, scrape configs and
+//! annotations must be the ports the processes are told to listen on.
+//!
+//! The deploy files are read with a small reader for the YAML subset they are written in
+//! (block maps and lists, one-line `[..]` lists, quoted and plain scalars, comments); it panics
+//! on anything else, so a file that leaves the subset fails loudly instead of being misread.
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+// ------------------------------------------------------------------------------------------
+// Paths and the binary
+// ------------------------------------------------------------------------------------------
+
+/// The repository root (this crate lives in `tests/`).
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+fn deploy_file(rel: &str) -> String {
+    let path = repo().join("deploy").join(rel);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+}
+
+/// The release `cgps` binary: `$CGPS_BIN`, or `<target>/release/cgps` next to this test's
+/// `deps/` directory. When it is missing it is built with the cargo that runs the tests, so
+/// `cargo test -p cgps-tests --release` works on a fresh checkout too.
+fn cgps_bin() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        if let Some(bin) = std::env::var_os("CGPS_BIN") {
+            return PathBuf::from(bin);
+        }
+        let exe = std::env::current_exe().expect("test executable path");
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("test executable lives in <target>/<profile>/deps");
+        let bin = profile_dir.join(format!("cgps{}", std::env::consts::EXE_SUFFIX));
+        if !bin.exists() {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let status = Command::new(cargo)
+                .args(["build", "--release", "-p", "cgps", "--locked"])
+                .current_dir(repo())
+                .status()
+                .expect("running cargo build for the cgps binary");
+            assert!(status.success(), "cargo build --release -p cgps failed");
+        }
+        assert!(bin.exists(), "no cgps binary at {}", bin.display());
+        bin
+    })
+}
+
+/// A scratch directory removed on drop (std only: this crate has no tempfile).
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(tag: &str) -> Self {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let dir =
+            std::env::temp_dir().join(format!("cgps-deploy-{tag}-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("creating a scratch directory");
+        Self(dir)
+    }
+
+    fn path(&self, rel: &str) -> PathBuf {
+        self.0.join(rel)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A port that was free a moment ago on 127.0.0.1.
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("binding 127.0.0.1:0")
+        .port()
+}
+
+// ------------------------------------------------------------------------------------------
+// The YAML subset of the deploy files
+// ------------------------------------------------------------------------------------------
+
+/// A YAML node of the subset the deploy files use.
+#[derive(Debug, Clone, PartialEq)]
+enum Yaml {
+    Map(Vec<(String, Yaml)>),
+    Seq(Vec<Yaml>),
+    Str(String),
+}
+
+impl Yaml {
+    fn get(&self, key: &str) -> Option<&Yaml> {
+        match self {
+            Yaml::Map(entries) => entries.iter().find(|(k, _)| k == key).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+
+    /// The node at a `.`-separated path of map keys; panics naming the path.
+    fn at(&self, path: &str) -> &Yaml {
+        path.split('.').fold(self, |node, key| {
+            node.get(key).unwrap_or_else(|| panic!("no `{path}` (stuck at `{key}`) in {node:?}"))
+        })
+    }
+
+    fn str(&self) -> &str {
+        match self {
+            Yaml::Str(s) => s,
+            other => panic!("expected a scalar, found {other:?}"),
+        }
+    }
+
+    fn seq(&self) -> &[Yaml] {
+        match self {
+            Yaml::Seq(items) => items,
+            other => panic!("expected a list, found {other:?}"),
+        }
+    }
+
+    fn entries(&self) -> &[(String, Yaml)] {
+        match self {
+            Yaml::Map(entries) => entries,
+            other => panic!("expected a map, found {other:?}"),
+        }
+    }
+
+    fn strings(&self) -> Vec<String> {
+        self.seq().iter().map(|s| s.str().to_string()).collect()
+    }
+}
+
+/// Every document of a multi-document YAML text.
+fn yaml_docs(text: &str) -> Vec<Yaml> {
+    let mut docs = Vec::new();
+    let mut lines: Vec<(usize, String)> = Vec::new();
+    let mut flush = |lines: &mut Vec<(usize, String)>| {
+        if !lines.is_empty() {
+            let mut i = 0;
+            let indent = lines[0].0;
+            docs.push(parse_block(lines, &mut i, indent));
+            assert_eq!(i, lines.len(), "trailing lines not parsed: {:?}", &lines[i..]);
+            lines.clear();
+        }
+    };
+    for raw in text.lines() {
+        if raw.trim_end() == "---" {
+            flush(&mut lines);
+            continue;
+        }
+        let content = strip_comment(raw);
+        if content.trim().is_empty() {
+            continue;
+        }
+        assert!(!raw.contains('\t'), "tab in YAML line {raw:?}");
+        let indent = content.len() - content.trim_start().len();
+        lines.push((indent, content.trim().to_string()));
+    }
+    flush(&mut lines);
+    docs
+}
+
+fn yaml_doc(text: &str) -> Yaml {
+    let mut docs = yaml_docs(text);
+    assert_eq!(docs.len(), 1, "expected one YAML document");
+    docs.remove(0)
+}
+
+/// The line without a `#` comment (a `#` that starts the line or follows a space, outside quotes).
+fn strip_comment(line: &str) -> &str {
+    let mut quote = None;
+    let mut prev = ' ';
+    for (i, c) in line.char_indices() {
+        match (quote, c) {
+            (None, '"' | '\'') => quote = Some(c),
+            (Some(q), c) if c == q => quote = None,
+            (None, '#') if prev == ' ' => return &line[..i],
+            _ => {}
+        }
+        prev = c;
+    }
+    line
+}
+
+fn is_seq_item(content: &str) -> bool {
+    content == "-" || content.starts_with("- ")
+}
+
+/// `key: value` or `key:` split at the first `:` outside quotes that ends the line or is
+/// followed by a space.
+fn split_key(content: &str) -> Option<(String, &str)> {
+    let mut quote = None;
+    let bytes = content.as_bytes();
+    for (i, c) in content.char_indices() {
+        match (quote, c) {
+            (None, '"' | '\'') if i == 0 => quote = Some(c),
+            (Some(q), c) if c == q => quote = None,
+            (None, ':') if i + 1 == bytes.len() || bytes[i + 1] == b' ' => {
+                return Some((unquote(content[..i].trim()), content[i + 1..].trim()));
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+fn unquote(s: &str) -> String {
+    if s.len() >= 2 && s.starts_with('"') && s.ends_with('"') {
+        let mut out = String::new();
+        let mut chars = s[1..s.len() - 1].chars();
+        while let Some(c) = chars.next() {
+            if c == '\\' {
+                match chars.next() {
+                    Some('n') => out.push('\n'),
+                    Some('t') => out.push('\t'),
+                    Some(other) => out.push(other),
+                    None => panic!("dangling escape in {s}"),
+                }
+            } else {
+                out.push(c);
+            }
+        }
+        out
+    } else if s.len() >= 2 && s.starts_with('\'') && s.ends_with('\'') {
+        s[1..s.len() - 1].replace("''", "'")
+    } else {
+        s.to_string()
+    }
+}
+
+/// An inline value: a scalar, a one-line `[a, "b"]` list of scalars, or `{}`.
+fn parse_inline(value: &str) -> Yaml {
+    assert!(
+        !matches!(value.chars().next(), Some('|' | '>' | '&' | '*' | '!')),
+        "YAML feature outside the deploy files' subset: {value:?}"
+    );
+    if value == "{}" {
+        return Yaml::Map(Vec::new());
+    }
+    if let Some(inner) = value.strip_prefix('[') {
+        let inner =
+            inner.strip_suffix(']').unwrap_or_else(|| panic!("unclosed flow list {value:?}"));
+        let mut items = Vec::new();
+        let mut current = String::new();
+        let mut quote = None;
+        for c in inner.chars() {
+            match (quote, c) {
+                (None, '"' | '\'') => {
+                    quote = Some(c);
+                    current.push(c);
+                }
+                (Some(q), c) if c == q => {
+                    quote = None;
+                    current.push(c);
+                }
+                (None, ',') => {
+                    items.push(Yaml::Str(unquote(current.trim())));
+                    current.clear();
+                }
+                (None, '[' | '{') => panic!("nested flow collection in {value:?}"),
+                _ => current.push(c),
+            }
+        }
+        if !current.trim().is_empty() {
+            items.push(Yaml::Str(unquote(current.trim())));
+        }
+        return Yaml::Seq(items);
+    }
+    Yaml::Str(unquote(value))
+}
+
+/// The block starting at line `i`, whose lines are indented by exactly `indent`.
+fn parse_block(lines: &mut [(usize, String)], i: &mut usize, indent: usize) -> Yaml {
+    if is_seq_item(&lines[*i].1) {
+        let mut items = Vec::new();
+        while *i < lines.len() && lines[*i].0 == indent && is_seq_item(&lines[*i].1) {
+            let rest = lines[*i].1[1..].trim_start().to_string();
+            if rest.is_empty() {
+                *i += 1;
+                let child = lines[*i].0;
+                assert!(child > indent, "empty list item at {:?}", lines[*i]);
+                items.push(parse_block(lines, i, child));
+            } else if split_key(&rest).is_some() && !rest.starts_with('[') {
+                // `- key: value` opens a map whose keys sit two columns in.
+                lines[*i] = (indent + 2, rest);
+                items.push(parse_block(lines, i, indent + 2));
+            } else {
+                items.push(parse_inline(&rest));
+                *i += 1;
+            }
+        }
+        return Yaml::Seq(items);
+    }
+    let mut entries = Vec::new();
+    while *i < lines.len() && lines[*i].0 == indent && !is_seq_item(&lines[*i].1) {
+        let line = lines[*i].1.clone();
+        let (key, value) = split_key(&line).unwrap_or_else(|| panic!("not `key: value`: {line:?}"));
+        *i += 1;
+        let node = if !value.is_empty() {
+            parse_inline(value)
+        } else if *i < lines.len() && lines[*i].0 > indent {
+            let child = lines[*i].0;
+            parse_block(lines, i, child)
+        } else if *i < lines.len() && lines[*i].0 == indent && is_seq_item(&lines[*i].1) {
+            parse_block(lines, i, indent)
+        } else {
+            Yaml::Str(String::new())
+        };
+        entries.push((key, node));
+    }
+    assert!(
+        *i >= lines.len() || lines[*i].0 < indent,
+        "bad indentation at {:?} (block indent {indent})",
+        lines.get(*i)
+    );
+    Yaml::Map(entries)
+}
+
+// ------------------------------------------------------------------------------------------
+// Dockerfile
+// ------------------------------------------------------------------------------------------
+
+/// A Dockerfile split into instructions (continuation lines joined, comments dropped).
+fn dockerfile_instructions(text: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut current = String::new();
+    for line in text.lines() {
+        let trimmed = line.trim();
+        if trimmed.starts_with('#') || (current.is_empty() && trimmed.is_empty()) {
+            continue;
+        }
+        if let Some(head) = trimmed.strip_suffix('\\') {
+            current.push_str(head);
+            current.push(' ');
+            continue;
+        }
+        current.push_str(trimmed);
+        let (word, rest) = current.split_once(' ').unwrap_or((&current, ""));
+        out.push((word.to_uppercase(), rest.trim().to_string()));
+        current.clear();
+    }
+    out
+}
+
+/// The JSON list of strings of an exec-form instruction: `["cgps", "health", "..."]`.
+fn json_strings(text: &str) -> Vec<String> {
+    match parse_inline(text.trim()) {
+        Yaml::Seq(items) => items.iter().map(|s| s.str().to_string()).collect(),
+        other => panic!("expected an exec-form JSON list, found {other:?}"),
+    }
+}
+
+/// The instruction's argument, the last one wins as in Docker.
+fn last_instruction<'a>(instructions: &'a [(String, String)], word: &str) -> &'a str {
+    instructions
+        .iter()
+        .rev()
+        .find(|(w, _)| w == word)
+        .map(|(_, rest)| rest.as_str())
+        .unwrap_or_else(|| panic!("no {word} in deploy/Dockerfile"))
+}
+
+/// `ENV A=1 B=2` of the runtime stage (after the last `FROM`).
+fn dockerfile_env(instructions: &[(String, String)]) -> BTreeMap<String, String> {
+    let last_from = instructions.iter().rposition(|(w, _)| w == "FROM").expect("a FROM");
+    let mut env = BTreeMap::new();
+    for (_, rest) in instructions[last_from..].iter().filter(|(w, _)| w == "ENV") {
+        for pair in rest.split_whitespace() {
+            let (k, v) = pair.split_once('=').unwrap_or_else(|| panic!("ENV without `=`: {pair}"));
+            env.insert(k.to_string(), unquote(v));
+        }
+    }
+    env
+}
+
+// ------------------------------------------------------------------------------------------
+// From container to loopback
+// ------------------------------------------------------------------------------------------
+
+/// What a command line inside a container names that does not exist on this machine, mapped
+/// to what stands in for it here: each stack gets its own loopback ports and scratch paths.
+struct Loopback {
+    coordinator_grpc: u16,
+    coordinator_metrics: u16,
+    worker_grpc: u16,
+    worker_metrics: u16,
+    /// Nothing listens here: the OTLP endpoint goes nowhere, as when Jaeger is down.
+    otlp: u16,
+    scratch: Scratch,
+    run_config: PathBuf,
+}
+
+impl Loopback {
+    fn new(tag: &str) -> Self {
+        Self {
+            coordinator_grpc: free_port(),
+            coordinator_metrics: free_port(),
+            worker_grpc: free_port(),
+            worker_metrics: free_port(),
+            otlp: free_port(),
+            scratch: Scratch::new(tag),
+            run_config: repo().join("deploy/k8s/components/submit-example/run.toml"),
+        }
+    }
+
+    /// The (from, to) pairs, most specific first.
+    fn pairs(&self) -> Vec<(String, String)> {
+        let c = format!("127.0.0.1:{}", self.coordinator_grpc);
+        let w = format!("127.0.0.1:{}", self.worker_grpc);
+        vec![
+            ("0.0.0.0:50051".into(), c.clone()),
+            ("127.0.0.1:50051".into(), c.clone()),
+            ("cgps-coordinator:50051".into(), c.clone()),
+            ("coordinator:50051".into(), c),
+            ("0.0.0.0:9100".into(), format!("127.0.0.1:{}", self.coordinator_metrics)),
+            ("0.0.0.0:50052".into(), w.clone()),
+            ("127.0.0.1:50052".into(), w),
+            ("0.0.0.0:9101".into(), format!("127.0.0.1:{}", self.worker_metrics)),
+            ("jaeger:4317".into(), format!("127.0.0.1:{}", self.otlp)),
+            ("/etc/cgps/run/run.toml".into(), self.run_config.display().to_string()),
+            ("/etc/cgps/run.toml".into(), self.run_config.display().to_string()),
+            ("/etc/cgps/auth".into(), self.scratch.path("auth").display().to_string()),
+            ("/var/lib/cgps".into(), self.scratch.path("data").display().to_string()),
+        ]
+    }
+
+    fn rewrite(&self, s: &str) -> String {
+        let mut out = s.to_string();
+        for (from, to) in self.pairs() {
+            out = out.replace(&from, &to);
+        }
+        for leftover in ["0.0.0.0", "/var/lib/cgps", "/etc/cgps", "coordinator:", "jaeger:", "$("] {
+            assert!(
+                !out.contains(leftover),
+                "`{s}` still names `{leftover}` after the loopback rewrite"
+            );
+        }
+        out
+    }
+
+    fn rewrite_all(&self, args: &[String]) -> Vec<String> {
+        args.iter().map(|a| self.rewrite(a)).collect()
+    }
+
+    fn rewrite_env(&self, env: &BTreeMap<String, String>) -> BTreeMap<String, String> {
+        env.iter().map(|(k, v)| (k.clone(), self.rewrite(v))).collect()
+    }
+
+    fn write_token(&self, token: &str) {
+        let dir = self.scratch.path("auth");
+        std::fs::create_dir_all(&dir).expect("auth dir");
+        std::fs::write(dir.join("token"), token).expect("writing the token file");
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Processes
+// ------------------------------------------------------------------------------------------
+
+/// A long-running `cgps` process, killed on drop; its output goes to a log file.
+struct Running {
+    name: String,
+    child: Child,
+    log: PathBuf,
+}
+
+impl Running {
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    fn assert_alive(&mut self) {
+        if let Ok(Some(status)) = self.child.try_wait() {
+            panic!("{} exited with {status}; its log:\n{}", self.name, self.log_text());
+        }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A command with a clean environment: the deploy file's variables, and a PATH that finds
+/// `cgps` first (the image has it on PATH, so `sh -c "cgps ..."` must work the same way).
+fn command(argv: &[String], env: &BTreeMap<String, String>) -> Command {
+    let (program, args) = argv.split_first().expect("an empty command line");
+    let bin_dir = cgps_bin().parent().expect("binary has a directory").to_path_buf();
+    let path = format!("{}:/usr/bin:/bin", bin_dir.display());
+    let program =
+        if program == "cgps" { cgps_bin().display().to_string() } else { program.clone() };
+    let mut cmd = Command::new(program);
+    cmd.args(args).env_clear().env("PATH", path).envs(env);
+    cmd
+}
+
+fn spawn(name: &str, argv: &[String], env: &BTreeMap<String, String>, lo: &Loopback) -> Running {
+    let log = lo.scratch.path(&format!("{name}.log"));
+    let file = std::fs::File::create(&log).expect("creating a log file");
+    let err = file.try_clone().expect("cloning the log file handle");
+    let child = command(argv, env)
+        .stdin(Stdio::null())
+        .stdout(file)
+        .stderr(err)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {name} ({argv:?}): {e}"));
+    Running { name: name.into(), child, log }
+}
+
+/// Runs a command to the end, killing it after `limit`.
+fn run(argv: &[String], env: &BTreeMap<String, String>, limit: Duration) -> Output {
+    let mut child = command(argv, env)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {argv:?}: {e}"));
+    let start = Instant::now();
+    loop {
+        match child.try_wait().expect("waiting for a child") {
+            Some(_) => return child.wait_with_output().expect("collecting output"),
+            None if start.elapsed() > limit => {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("collecting output");
+                panic!(
+                    "{argv:?} ran longer than {limit:?}\nstdout:\n{}\nstderr:\n{}",
+                    String::from_utf8_lossy(&out.stdout),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            None => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+}
+
+/// Repeats the deploy file's own health check until it passes, as Docker and the kubelet do.
+fn wait_healthy(process: &mut Running, health: &[String], env: &BTreeMap<String, String>) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        process.assert_alive();
+        let out = run(health, env, Duration::from_secs(30));
+        if out.status.success() {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{health:?} never passed for {}; last stderr: {}\nprocess log:\n{}",
+            process.name,
+            String::from_utf8_lossy(&out.stderr),
+            process.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+/// `cgps submit ... --wait` to the end: it must succeed within the limit.
+fn submit_and_wait(
+    argv: &[String],
+    env: &BTreeMap<String, String>,
+    stack: &mut [&mut Running],
+) -> String {
+    assert!(argv.iter().any(|a| a == "--wait"), "the submit command should wait: {argv:?}");
+    let out = run(argv, env, Duration::from_secs(600));
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    if !out.status.success() {
+        let logs: Vec<String> =
+            stack.iter().map(|p| format!("--- {}:\n{}", p.name, p.log_text())).collect();
+        panic!(
+            "{argv:?} failed with {}\nstdout:\n{stdout}\nstderr:\n{}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr),
+            logs.join("\n")
+        );
+    }
+    for p in stack.iter_mut() {
+        p.assert_alive();
+    }
+    stdout
+}
+
+/// GET over plain HTTP/1.0 (so the body is close-delimited), returning (status line, body).
+fn http_get(port: u16, path: &str) -> (String, String) {
+    let mut stream = TcpStream::connect(("127.0.0.1", port)).expect("connecting for a scrape");
+    stream.set_read_timeout(Some(Duration::from_secs(10))).expect("read timeout");
+    write!(stream, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1:{port}\r\n\r\n")
+        .expect("sending a request");
+    let mut response = String::new();
+    stream.read_to_string(&mut response).expect("reading a response");
+    let (head, body) = response.split_once("\r\n\r\n").unwrap_or((&response, ""));
+    (head.lines().next().unwrap_or("").to_string(), body.to_string())
+}
+
+fn assert_metrics_served(port: u16, what: &str) {
+    let (status, body) = http_get(port, "/metrics");
+    assert!(status.contains(" 200"), "{what} /metrics answered {status:?}");
+    assert!(
+        body.lines().any(|l| l.starts_with("cgps_")),
+        "{what} /metrics has no cgps_ samples:\n{body}"
+    );
+}
+
+fn port_of(addr: &str) -> u16 {
+    addr.rsplit(':')
+        .next()
+        .and_then(|p| p.trim_end_matches('/').parse().ok())
+        .unwrap_or_else(|| panic!("no port in {addr:?}"))
+}
+
+/// The value after `flag` in a command line.
+fn flag<'a>(argv: &'a [String], name: &str) -> &'a str {
+    argv.windows(2)
+        .find(|w| w[0] == name)
+        .map(|w| w[1].as_str())
+        .unwrap_or_else(|| panic!("no {name} in {argv:?}"))
+}
+
+const TEST_TOKEN: &str = "deploy-entrypoint-test-token";
+
+// ------------------------------------------------------------------------------------------
+// Compose
+// ------------------------------------------------------------------------------------------
+
+/// `${NAME}`, `${NAME:-default}` and `${NAME:?message}` as compose interpolates them.
+fn interpolate(value: &str, vars: &BTreeMap<&str, &str>) -> String {
+    let mut out = String::new();
+    let mut rest = value;
+    while let Some(start) = rest.find("${") {
+        out.push_str(&rest[..start]);
+        let end = rest[start..]
+            .find('}')
+            .map(|e| start + e)
+            .unwrap_or_else(|| panic!("unclosed ${{ in {value}"));
+        let expr = &rest[start + 2..end];
+        let (name, fallback) = match expr.split_once(":-") {
+            Some((n, d)) => (n, Some(d)),
+            None => (expr.split_once(":?").map_or(expr, |(n, _)| n), None),
+        };
+        match (vars.get(name), fallback) {
+            (Some(v), _) => out.push_str(v),
+            (None, Some(d)) => out.push_str(d),
+            (None, None) => panic!("compose needs {name} set ({value})"),
+        }
+        rest = &rest[end + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+struct ComposeService {
+    command: Vec<String>,
+    env: BTreeMap<String, String>,
+    health: Option<Vec<String>>,
+}
+
+fn compose_service(compose: &Yaml, name: &str) -> ComposeService {
+    let svc =
+        compose.at("services").get(name).unwrap_or_else(|| panic!("no compose service {name}"));
+    let vars = BTreeMap::from([("CGPS_AUTH_TOKEN", TEST_TOKEN)]);
+    let env = svc
+        .get("environment")
+        .map(|e| {
+            e.entries().iter().map(|(k, v)| (k.clone(), interpolate(v.str(), &vars))).collect()
+        })
+        .unwrap_or_default();
+    let health = svc.get("healthcheck").and_then(|h| h.get("test")).map(|t| {
+        let test = t.strings();
+        assert_eq!(
+            test.first().map(String::as_str),
+            Some("CMD"),
+            "healthcheck of {name} is not exec form"
+        );
+        test[1..].to_vec()
+    });
+    // The image's entrypoint is `cgps`; a compose `command` is its arguments.
+    let mut command = vec!["cgps".to_string()];
+    command.extend(svc.at("command").strings());
+    ComposeService { command, env, health }
+}
+
+#[test]
+fn compose_stack_commands_run_a_job_end_to_end() {
+    let compose = yaml_doc(&deploy_file("compose.yaml"));
+    let coordinator = compose_service(&compose, "coordinator");
+    let worker = compose_service(&compose, "worker");
+    let submit = compose_service(&compose, "submit");
+    let lo = Loopback::new("compose");
+
+    let c_env = lo.rewrite_env(&coordinator.env);
+    let mut c = spawn("compose coordinator", &lo.rewrite_all(&coordinator.command), &c_env, &lo);
+    let c_health = lo.rewrite_all(coordinator.health.as_ref().expect("coordinator healthcheck"));
+    wait_healthy(&mut c, &c_health, &c_env);
+
+    // Inside compose the worker advertises its container hostname; here that is loopback.
+    let mut w_env = lo.rewrite_env(&worker.env);
+    w_env.insert("CGPS_ADVERTISE".into(), format!("http://127.0.0.1:{}", lo.worker_grpc));
+    let mut w = spawn("compose worker", &lo.rewrite_all(&worker.command), &w_env, &lo);
+    let w_health = lo.rewrite_all(worker.health.as_ref().expect("worker healthcheck"));
+    wait_healthy(&mut w, &w_health, &w_env);
+
+    let stdout = submit_and_wait(
+        &lo.rewrite_all(&submit.command),
+        &lo.rewrite_env(&submit.env),
+        &mut [&mut c, &mut w],
+    );
+    assert!(!stdout.trim().is_empty(), "submit printed no run id");
+    assert_metrics_served(lo.coordinator_metrics, "coordinator");
+    assert_metrics_served(lo.worker_metrics, "worker");
+
+    // The same submit without the token is turned away: the token in the file is load-bearing.
+    let mut no_token = lo.rewrite_env(&submit.env);
+    no_token.remove("CGPS_AUTH_TOKEN");
+    let mut argv = lo.rewrite_all(&submit.command);
+    argv.retain(|a| a != "--wait");
+    let out = run(&argv, &no_token, Duration::from_secs(60));
+    assert!(
+        !out.status.success(),
+        "submit without a token was accepted: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
+
+#[test]
+fn compose_ports_agree_with_prometheus_and_healthchecks() {
+    let compose = yaml_doc(&deploy_file("compose.yaml"));
+    let coordinator = compose_service(&compose, "coordinator");
+    let worker = compose_service(&compose, "worker");
+    let prometheus = yaml_doc(&deploy_file("prometheus/prometheus.yml"));
+
+    let c_grpc = port_of(flag(&coordinator.command, "--listen"));
+    let c_metrics = port_of(flag(&coordinator.command, "--metrics-listen"));
+    let w_grpc = port_of(flag(&worker.command, "--listen"));
+    let w_metrics = port_of(flag(&worker.command, "--metrics-listen"));
+    assert_eq!(port_of(&coordinator.health.as_ref().expect("healthcheck")[2]), c_grpc);
+    assert_eq!(port_of(&worker.health.as_ref().expect("healthcheck")[2]), w_grpc);
+    assert_eq!(flag(&worker.command, "--coordinator"), format!("http://coordinator:{c_grpc}"));
+    let published = compose.at("services.coordinator.ports").strings();
+    assert!(
+        published.iter().all(|p| p.starts_with("127.0.0.1:")),
+        "publish on loopback only: {published:?}"
+    );
+    assert!(published.iter().any(|p| p.ends_with(&format!(":{c_grpc}"))), "{published:?}");
+    assert!(
+        compose.at("services.worker").get("ports").is_none(),
+        "scaled workers must not publish ports"
+    );
+    assert!(
+        compose.at("services.worker").get("container_name").is_none(),
+        "scaled workers need no fixed name"
+    );
+
+    let jobs = prometheus.at("scrape_configs").seq();
+    let job = |name: &str| {
+        jobs.iter()
+            .find(|j| j.at("job_name").str() == name)
+            .unwrap_or_else(|| panic!("no job {name}"))
+    };
+    let targets = job("cgps-coordinator").at("static_configs").seq()[0].at("targets").strings();
+    assert_eq!(targets, vec![format!("coordinator:{c_metrics}")]);
+    let sd = &job("cgps-worker").at("dns_sd_configs").seq()[0];
+    assert_eq!(sd.at("names").strings(), vec!["worker".to_string()]);
+    assert_eq!(sd.at("port").str().parse::<u16>().ok(), Some(w_metrics));
+}
+
+// ------------------------------------------------------------------------------------------
+// Dockerfile
+// ------------------------------------------------------------------------------------------
+
+#[test]
+fn dockerfile_entrypoint_cmd_and_healthcheck_run() {
+    let instructions = dockerfile_instructions(&deploy_file("Dockerfile"));
+    let entrypoint = json_strings(last_instruction(&instructions, "ENTRYPOINT"));
+    assert_eq!(entrypoint, vec!["cgps".to_string()], "the image's entrypoint is the cgps binary");
+    let cmd = json_strings(last_instruction(&instructions, "CMD"));
+    let healthcheck = last_instruction(&instructions, "HEALTHCHECK");
+    let (_, health) = healthcheck.split_once("CMD ").expect("HEALTHCHECK ... CMD [..]");
+    let health = json_strings(health);
+    let user = last_instruction(&instructions, "USER");
+    assert!(
+        !user.starts_with("root") && !user.starts_with("0"),
+        "the image runs as root: USER {user}"
+    );
+
+    let lo = Loopback::new("docker");
+    let env = lo.rewrite_env(&dockerfile_env(&instructions));
+    let health = lo.rewrite_all(&health);
+
+    // Nothing listens yet: the health check must fail, or it proves nothing below.
+    let down = run(&health, &env, Duration::from_secs(30));
+    assert!(!down.status.success(), "{health:?} passed with no server");
+
+    let argv: Vec<String> = entrypoint.into_iter().chain(cmd).collect();
+    let mut coordinator = spawn("image default command", &lo.rewrite_all(&argv), &env, &lo);
+    wait_healthy(&mut coordinator, &health, &env);
+    assert_metrics_served(lo.coordinator_metrics, "coordinator");
+}
+
+// ------------------------------------------------------------------------------------------
+// Kubernetes
+// ------------------------------------------------------------------------------------------
+
+/// The base manifests by kind and name, plus the example component.
+struct Manifests {
+    docs: Vec<Yaml>,
+    env_config: BTreeMap<String, String>,
+    secret: BTreeMap<String, String>,
+}
+
+impl Manifests {
+    fn load() -> Self {
+        let base = yaml_doc(&deploy_file("k8s/base/kustomization.yaml"));
+        let component = yaml_doc(&deploy_file("k8s/components/submit-example/kustomization.yaml"));
+        let mut docs = Vec::new();
+        for (dir, kustomization) in
+            [("k8s/base", &base), ("k8s/components/submit-example", &component)]
+        {
+            for resource in kustomization.at("resources").strings() {
+                docs.extend(yaml_docs(&deploy_file(&format!("{dir}/{resource}"))));
+            }
+        }
+        let generator = base.at("configMapGenerator").seq();
+        let cgps_env = generator
+            .iter()
+            .find(|g| g.at("name").str() == "cgps-env")
+            .expect("cgps-env generator");
+        let env_config = cgps_env
+            .at("literals")
+            .strings()
+            .iter()
+            .map(|l| {
+                let (k, v) =
+                    l.split_once('=').unwrap_or_else(|| panic!("literal without `=`: {l}"));
+                (k.to_string(), v.to_string())
+            })
+            .collect();
+        let mut manifests = Self { docs, env_config, secret: BTreeMap::new() };
+        manifests.secret = manifests
+            .find("Secret", "cgps-auth")
+            .at("stringData")
+            .entries()
+            .iter()
+            .map(|(k, v)| (k.clone(), v.str().to_string()))
+            .collect();
+        manifests
+    }
+
+    fn find(&self, kind: &str, name: &str) -> &Yaml {
+        self.docs
+            .iter()
+            .find(|d| d.at("kind").str() == kind && d.at("metadata.name").str() == name)
+            .unwrap_or_else(|| panic!("no {kind}/{name} in the manifests"))
+    }
+
+    /// A container's environment as the kubelet builds it: `envFrom` the generated ConfigMap,
+    /// then `env`, with the downward API answered as for a pod on this machine.
+    fn container_env(&self, container: &Yaml) -> BTreeMap<String, String> {
+        let mut env = BTreeMap::new();
+        if let Some(from) = container.get("envFrom") {
+            for source in from.seq() {
+                assert_eq!(
+                    source.at("configMapRef.name").str(),
+                    "cgps-env",
+                    "unknown envFrom {source:?}"
+                );
+                env.extend(self.env_config.clone());
+            }
+        }
+        for var in container.get("env").map(Yaml::seq).unwrap_or_default() {
+            let name = var.at("name").str().to_string();
+            let value = if let Some(v) = var.get("value") {
+                v.str().to_string()
+            } else if let Some(field) = var.get("valueFrom").and_then(|f| f.get("fieldRef")) {
+                assert_eq!(field.at("fieldPath").str(), "status.podIP");
+                "127.0.0.1".to_string()
+            } else if let Some(res) = var.get("valueFrom").and_then(|f| f.get("resourceFieldRef")) {
+                assert_eq!(res.at("resource").str(), "limits.cpu");
+                let limit = container.at("resources.limits.cpu").str();
+                cpu_ceil(limit).to_string()
+            } else if let Some(key) = var.get("valueFrom").and_then(|f| f.get("secretKeyRef")) {
+                assert_eq!(key.at("name").str(), "cgps-auth");
+                self.secret.get(key.at("key").str()).expect("the secret key").clone()
+            } else {
+                panic!("unsupported env source {var:?}");
+            };
+            let value = expand_k8s(&value, &env);
+            env.insert(name, value);
+        }
+        env
+    }
+}
+
+/// A CPU quantity rounded up to whole CPUs, as `resourceFieldRef` with divisor 1 reports it.
+fn cpu_ceil(quantity: &str) -> u64 {
+    match quantity.strip_suffix('m') {
+        Some(milli) => milli.parse::<u64>().expect("millicores").div_ceil(1000),
+        None => quantity.parse::<f64>().expect("cpus").ceil() as u64,
+    }
+}
+
+/// Kubernetes `$(VAR)` expansion in `args`, `command` and `env` values.
+fn expand_k8s(s: &str, env: &BTreeMap<String, String>) -> String {
+    let mut out = s.to_string();
+    for (k, v) in env {
+        out = out.replace(&format!("$({k})"), v);
+    }
+    out
+}
+
+fn containers<'a>(workload: &'a Yaml, field: &str) -> &'a [Yaml] {
+    workload.at("spec.template.spec").get(field).map(Yaml::seq).unwrap_or_default()
+}
+
+fn only_container(workload: &Yaml) -> &Yaml {
+    let list = containers(workload, "containers");
+    assert_eq!(list.len(), 1, "expected one container");
+    &list[0]
+}
+
+/// A container's full command line: `command` (or the image's `cgps` entrypoint) + `args`.
+fn container_argv(container: &Yaml, env: &BTreeMap<String, String>) -> Vec<String> {
+    let mut argv = match container.get("command") {
+        Some(c) => c.strings(),
+        None => vec!["cgps".to_string()],
+    };
+    argv.extend(container.get("args").map(Yaml::strings).unwrap_or_default());
+    argv.iter().map(|a| expand_k8s(a, env)).collect()
+}
+
+fn probe_command(container: &Yaml, probe: &str) -> Vec<String> {
+    container.at(&format!("{probe}.exec.command")).strings()
+}
+
+fn named_port(container: &Yaml, name: &str) -> u16 {
+    container
+        .at("ports")
+        .seq()
+        .iter()
+        .find(|p| p.at("name").str() == name)
+        .and_then(|p| p.at("containerPort").str().parse().ok())
+        .unwrap_or_else(|| panic!("no container port {name}"))
+}
+
+#[test]
+fn kubernetes_manifests_run_a_job_end_to_end() {
+    let m = Manifests::load();
+    let lo = Loopback::new("k8s");
+    lo.write_token(m.secret.get("token").expect("a token in the Secret"));
+
+    let coordinator = only_container(m.find("StatefulSet", "cgps-coordinator"));
+    let c_env = lo.rewrite_env(&m.container_env(coordinator));
+    let c_argv = lo.rewrite_all(&container_argv(coordinator, &m.container_env(coordinator)));
+    let mut c = spawn("k8s coordinator", &c_argv, &c_env, &lo);
+    wait_healthy(&mut c, &lo.rewrite_all(&probe_command(coordinator, "livenessProbe")), &c_env);
+
+    let worker = only_container(m.find("Deployment", "cgps-worker"));
+    let w_env_raw = m.container_env(worker);
+    let w_env = lo.rewrite_env(&w_env_raw);
+    let mut w =
+        spawn("k8s worker", &lo.rewrite_all(&container_argv(worker, &w_env_raw)), &w_env, &lo);
+    wait_healthy(&mut w, &lo.rewrite_all(&probe_command(worker, "livenessProbe")), &w_env);
+
+    let job = m.find("Job", "cgps-submit-example");
+    for init in containers(job, "initContainers") {
+        let env = m.container_env(init);
+        let out = run(
+            &lo.rewrite_all(&container_argv(init, &env)),
+            &lo.rewrite_env(&env),
+            Duration::from_secs(60),
+        );
+        assert!(
+            out.status.success(),
+            "init container {:?} failed: {}",
+            init.at("name"),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let submit = only_container(job);
+    let s_env = m.container_env(submit);
+    let s_argv = lo.rewrite_all(&container_argv(submit, &s_env));
+    let stdout = submit_and_wait(&s_argv, &lo.rewrite_env(&s_env), &mut [&mut c, &mut w]);
+    assert!(
+        stdout.contains(flag(&s_argv, "--run-id")),
+        "submit did not print the run id: {stdout}"
+    );
+
+    // A retried Job pod submits the same run id again: it must attach, not fail.
+    let again = submit_and_wait(&s_argv, &lo.rewrite_env(&s_env), &mut [&mut c, &mut w]);
+    assert!(
+        again.contains(flag(&s_argv, "--run-id")),
+        "resubmission did not print the run id: {again}"
+    );
+
+    assert_metrics_served(lo.coordinator_metrics, "coordinator");
+    assert_metrics_served(lo.worker_metrics, "worker");
+}
+
+#[test]
+fn kubernetes_ports_agree_with_probes_services_and_annotations() {
+    let m = Manifests::load();
+    let service = m.find("Service", "cgps-coordinator");
+    for (kind, name) in [("StatefulSet", "cgps-coordinator"), ("Deployment", "cgps-worker")] {
+        let workload = m.find(kind, name);
+        let container = only_container(workload);
+        let argv = container_argv(container, &m.container_env(container));
+        let grpc = port_of(flag(&argv, "--listen"));
+        let metrics = port_of(flag(&argv, "--metrics-listen"));
+        assert_eq!(named_port(container, "grpc"), grpc, "{name}: grpc containerPort");
+        assert_eq!(named_port(container, "metrics"), metrics, "{name}: metrics containerPort");
+        assert_eq!(
+            container.at("readinessProbe.grpc.port").str().parse::<u16>().ok(),
+            Some(grpc),
+            "{name}"
+        );
+        assert_eq!(
+            port_of(&probe_command(container, "livenessProbe")[2]),
+            grpc,
+            "{name}: liveness"
+        );
+        let annotations = workload.at("spec.template.metadata.annotations");
+        let annotation = |key: &str| annotations.get(key).map(Yaml::str).unwrap_or_default();
+        assert_eq!(annotation("prometheus.io/scrape"), "true", "{name}");
+        assert_eq!(annotation("prometheus.io/port").parse::<u16>().ok(), Some(metrics), "{name}");
+        assert!(
+            container.at("resources").get("limits").is_some()
+                && container.at("resources").get("requests").is_some()
+        );
+    }
+    let coordinator = only_container(m.find("StatefulSet", "cgps-coordinator"));
+    let c_argv = container_argv(coordinator, &m.container_env(coordinator));
+    let c_grpc = port_of(flag(&c_argv, "--listen"));
+    let service_port = service
+        .at("spec.ports")
+        .seq()
+        .iter()
+        .find(|p| p.at("name").str() == "grpc")
+        .and_then(|p| p.at("port").str().parse::<u16>().ok())
+        .expect("the Service's grpc port");
+    let url = format!("http://{}:{service_port}", service.at("metadata.name").str());
+    let worker = only_container(m.find("Deployment", "cgps-worker"));
+    let w_argv = container_argv(worker, &m.container_env(worker));
+    assert_eq!(
+        flag(&w_argv, "--coordinator"),
+        url,
+        "workers register at the coordinator's Service"
+    );
+    let submit = only_container(m.find("Job", "cgps-submit-example"));
+    assert_eq!(flag(&container_argv(submit, &m.container_env(submit)), "--coordinator"), url);
+    assert_eq!(service_port, c_grpc);
+    assert_eq!(
+        flag(&c_argv, "--data-dir"),
+        coordinator.at("volumeMounts").seq()[0].at("mountPath").str()
+    );
+}
+
+// ------------------------------------------------------------------------------------------
+// The reader itself
+// ------------------------------------------------------------------------------------------
+
+#[test]
+fn yaml_subset_reader_reads_what_it_claims() {
+    let text = "\
+# comment
+a: 1
+b: \"two # not a comment\"  # a comment
+c:
+  - x
+  - k: v
+    l: [p, \"q r\", 's']
+  -
+    - nested
+d:
+- compact
+e: {}
+f:
+---
+g: 'it''s'
+";
+    let docs = yaml_docs(text);
+    assert_eq!(docs.len(), 2);
+    let d = &docs[0];
+    assert_eq!(d.at("a").str(), "1");
+    assert_eq!(d.at("b").str(), "two # not a comment");
+    let c = d.at("c").seq();
+    assert_eq!(c[0].str(), "x");
+    assert_eq!(c[1].at("k").str(), "v");
+    assert_eq!(c[1].at("l").strings(), vec!["p", "q r", "s"]);
+    assert_eq!(c[2].seq()[0].str(), "nested");
+    assert_eq!(d.at("d").strings(), vec!["compact"]);
+    assert_eq!(d.at("e"), &Yaml::Map(Vec::new()));
+    assert_eq!(d.at("f").str(), "");
+    assert_eq!(docs[1].at("g").str(), "it's");
+    assert_eq!(cpu_ceil("500m"), 1);
+    assert_eq!(cpu_ceil("2"), 2);
+    assert_eq!(interpolate("${A:-x}/${B:?need B}", &BTreeMap::from([("B", "y")])), "x/y");
+}
+
+#[test]
+#[should_panic(expected = "outside the deploy files' subset")]
+fn yaml_subset_reader_refuses_block_scalars() {
+    yaml_docs("a: |\n  text\n");
+}
