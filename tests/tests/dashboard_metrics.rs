@@ -1,0 +1,388 @@
+//! Every metric the Grafana dashboard queries is one the binaries really export.
+//!
+//! The queries are read out of `deploy/grafana/dashboards/*.json` (the `expr` of each panel
+//! target and the `query` of each template variable), the metric names are taken out of the
+//! PromQL, and each must appear as a sample in a live `/metrics` scrape of a real coordinator
+//! and a real worker while they carry out the example run of `deploy/`. Names of the
+//! `cgps_worker_` family must come from the worker, every other from the coordinator.
+//!
+//! Per-run gauges (`cgps_run_cost_q{run=..}` and friends) have no sample before a run exists,
+//! and histograms none before their first observation, so the metrics are scraped over the
+//! whole life of the run, not once.
+
+use std::collections::BTreeSet;
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// The release `cgps` binary: `$CGPS_BIN`, or `<target>/release/cgps` beside this test's
+/// `deps/` directory, built with the running cargo when missing.
+fn cgps_bin() -> PathBuf {
+    if let Some(bin) = std::env::var_os("CGPS_BIN") {
+        return PathBuf::from(bin);
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("test executable lives in <target>/<profile>/deps");
+    let bin = profile_dir.join(format!("cgps{}", std::env::consts::EXE_SUFFIX));
+    if !bin.exists() {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "--release", "-p", "cgps", "--locked"])
+            .current_dir(repo())
+            .status()
+            .expect("running cargo build for the cgps binary");
+        assert!(status.success(), "cargo build --release -p cgps failed");
+    }
+    assert!(bin.exists(), "no cgps binary at {}", bin.display());
+    bin
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("binding 127.0.0.1:0")
+        .port()
+}
+
+// ------------------------------------------------------------------------------------------
+// The dashboard's queries
+// ------------------------------------------------------------------------------------------
+
+/// The JSON string literal starting at `text[start..]` (which must begin with `"`), decoded.
+fn json_string_at(text: &str, start: usize) -> String {
+    let mut chars = text[start..].chars();
+    assert_eq!(chars.next(), Some('"'), "no string at byte {start}");
+    let mut out = String::new();
+    while let Some(c) = chars.next() {
+        match c {
+            '"' => return out,
+            '\\' => match chars.next() {
+                Some('n') => out.push('\n'),
+                Some('t') => out.push('\t'),
+                Some('u') => {
+                    let hex: String = chars.by_ref().take(4).collect();
+                    let code = u32::from_str_radix(&hex, 16).expect("a \\u escape");
+                    out.push(char::from_u32(code).unwrap_or('\u{fffd}'));
+                }
+                Some(other) => out.push(other),
+                None => break,
+            },
+            c => out.push(c),
+        }
+    }
+    panic!("unterminated JSON string at byte {start}");
+}
+
+/// Every string value of `"key": "..."` in a JSON text.
+fn string_values(text: &str, key: &str) -> Vec<String> {
+    let needle = format!("\"{key}\"");
+    let mut values = Vec::new();
+    let mut from = 0;
+    while let Some(at) = text[from..].find(&needle) {
+        let after_key = from + at + needle.len();
+        let rest = &text[after_key..];
+        let colon = rest.len() - rest.trim_start().len();
+        from = after_key;
+        if !rest[colon..].starts_with(':') {
+            continue;
+        }
+        let value = &rest[colon + 1..];
+        let start = after_key + colon + 1 + (value.len() - value.trim_start().len());
+        if text[start..].starts_with('"') {
+            values.push(json_string_at(text, start));
+        }
+    }
+    values
+}
+
+/// The metric names a PromQL expression reads: identifiers of the `cgps_` namespace (the
+/// functions, aggregations, label names and durations around them are not metrics).
+fn metric_names(promql: &str) -> BTreeSet<String> {
+    let mut names = BTreeSet::new();
+    let mut current = String::new();
+    let mut in_string = false;
+    for c in promql.chars().chain(std::iter::once(' ')) {
+        if c == '"' {
+            in_string = !in_string;
+        }
+        if !in_string && (c.is_ascii_alphanumeric() || c == '_' || c == ':') {
+            current.push(c);
+            continue;
+        }
+        if current.starts_with("cgps_") {
+            names.insert(current.clone());
+        }
+        current.clear();
+    }
+    names
+}
+
+/// (metric name, the query that reads it) for every dashboard under deploy/grafana/dashboards.
+fn dashboard_metrics() -> BTreeSet<(String, String)> {
+    let dir = repo().join("deploy/grafana/dashboards");
+    let mut found = BTreeSet::new();
+    let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    for entry in entries {
+        let path = entry.expect("a directory entry").path();
+        if path.extension().is_none_or(|e| e != "json") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).expect("reading a dashboard");
+        let queries: Vec<String> =
+            string_values(&text, "expr").into_iter().chain(string_values(&text, "query")).collect();
+        assert!(!queries.is_empty(), "{} has no PromQL queries", path.display());
+        for query in queries {
+            for name in metric_names(&query) {
+                found.insert((name, query.clone()));
+            }
+        }
+    }
+    found
+}
+
+// ------------------------------------------------------------------------------------------
+// Live processes
+// ------------------------------------------------------------------------------------------
+
+/// A child process killed on drop, its output in a log file.
+struct Running {
+    name: &'static str,
+    child: Child,
+    log: PathBuf,
+}
+
+impl Running {
+    fn start(name: &'static str, args: &[String], env: &[(&str, &str)], dir: &Path) -> Self {
+        let log = dir.join(format!("{name}.log"));
+        let out = std::fs::File::create(&log).expect("creating a log file");
+        let err = out.try_clone().expect("cloning a file handle");
+        let child = Command::new(cgps_bin())
+            .args(args)
+            .env_clear()
+            .env("PATH", "/usr/bin:/bin")
+            .envs(env.iter().copied())
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
+        Self { name, child, log }
+    }
+
+    /// Some(success) once the process has ended.
+    fn finished(&mut self) -> Option<bool> {
+        self.child.try_wait().expect("polling a child").map(|s| s.success())
+    }
+
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    fn assert_alive(&mut self) {
+        if self.finished().is_some() {
+            panic!("{} exited early; its log:\n{}", self.name, self.log_text());
+        }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The sample names of one scrape (HTTP/1.0, so the body is close-delimited).
+fn scrape(port: u16) -> Option<BTreeSet<String>> {
+    let mut stream = TcpStream::connect(("127.0.0.1", port)).ok()?;
+    stream.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
+    write!(stream, "GET /metrics HTTP/1.0\r\nHost: 127.0.0.1:{port}\r\n\r\n").ok()?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response).ok()?;
+    let (head, body) = response.split_once("\r\n\r\n")?;
+    if !head.lines().next().is_some_and(|status| status.contains(" 200")) {
+        return None;
+    }
+    let names = body
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .filter_map(|l| l.split(['{', ' ']).next())
+        .map(str::to_string)
+        .collect();
+    Some(names)
+}
+
+fn wait_healthy(process: &mut Running, grpc_port: u16) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        process.assert_alive();
+        let status = Command::new(cgps_bin())
+            .args(["health", &format!("127.0.0.1:{grpc_port}")])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .expect("running cgps health");
+        if status.success() {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{} never became healthy:\n{}",
+            process.name,
+            process.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[test]
+fn dashboard_queries_only_metrics_the_binaries_export() {
+    let wanted = dashboard_metrics();
+    let names: BTreeSet<&str> = wanted.iter().map(|(n, _)| n.as_str()).collect();
+    // The panels the deployment promises: cost of q and of the policy, KL, λ, job durations,
+    // retries, workers alive and the policy-fit time.
+    for required in [
+        "cgps_run_cost_q",
+        "cgps_run_cost_policy",
+        "cgps_run_kl",
+        "cgps_run_lambda_mean",
+        "cgps_job_duration_seconds_bucket",
+        "cgps_jobs_retried_total",
+        "cgps_workers_alive",
+        "cgps_policy_fit_seconds_bucket",
+    ] {
+        assert!(names.contains(required), "the dashboard has no panel on {required}");
+    }
+
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let scratch = Scratch(
+        std::env::temp_dir().join(format!("cgps-dashboard-{}-{nanos}", std::process::id())),
+    );
+    std::fs::create_dir_all(&scratch.0).expect("scratch dir");
+    let data_dir = scratch.0.join("data");
+    let token = "dashboard-metrics-test-token";
+    let env = [("CGPS_AUTH_TOKEN", token), ("RUST_LOG", "warn")];
+    let (c_grpc, c_metrics, w_grpc, w_metrics) =
+        (free_port(), free_port(), free_port(), free_port());
+    let addr = |p: u16| format!("127.0.0.1:{p}");
+    let coordinator_url = format!("http://{}", addr(c_grpc));
+
+    let mut coordinator = Running::start(
+        "coordinator",
+        &[
+            "coordinator".into(),
+            "--listen".into(),
+            addr(c_grpc),
+            "--metrics-listen".into(),
+            addr(c_metrics),
+            "--data-dir".into(),
+            data_dir.display().to_string(),
+        ],
+        &env,
+        &scratch.0,
+    );
+    wait_healthy(&mut coordinator, c_grpc);
+    let mut worker = Running::start(
+        "worker",
+        &[
+            "worker".into(),
+            "--coordinator".into(),
+            coordinator_url.clone(),
+            "--listen".into(),
+            addr(w_grpc),
+            "--advertise".into(),
+            format!("http://{}", addr(w_grpc)),
+            "--metrics-listen".into(),
+            addr(w_metrics),
+        ],
+        &env,
+        &scratch.0,
+    );
+    wait_healthy(&mut worker, w_grpc);
+
+    let run_config = repo().join("deploy/k8s/components/submit-example/run.toml");
+    let mut submit = Running::start(
+        "submit",
+        &[
+            "submit".into(),
+            run_config.display().to_string(),
+            "--coordinator".into(),
+            coordinator_url,
+            "--wait".into(),
+        ],
+        &env,
+        &scratch.0,
+    );
+
+    let mut from_coordinator = BTreeSet::new();
+    let mut from_worker = BTreeSet::new();
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let succeeded = loop {
+        from_coordinator.extend(scrape(c_metrics).unwrap_or_default());
+        from_worker.extend(scrape(w_metrics).unwrap_or_default());
+        if let Some(ok) = submit.finished() {
+            break ok;
+        }
+        coordinator.assert_alive();
+        worker.assert_alive();
+        assert!(Instant::now() < deadline, "the example run did not finish in time");
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(
+        succeeded,
+        "submit --wait failed:\n{}\n--- coordinator:\n{}\n--- worker:\n{}",
+        submit.log_text(),
+        coordinator.log_text(),
+        worker.log_text()
+    );
+    // One last look after the end, for whatever the final iteration set.
+    from_coordinator.extend(scrape(c_metrics).expect("a final coordinator scrape"));
+    from_worker.extend(scrape(w_metrics).expect("a final worker scrape"));
+
+    let mut missing = Vec::new();
+    for (name, query) in &wanted {
+        let (source, scraped) = if name.starts_with("cgps_worker_") {
+            ("worker", &from_worker)
+        } else {
+            ("coordinator", &from_coordinator)
+        };
+        if !scraped.contains(name) {
+            missing.push(format!("{name} (not exported by the {source}; queried by `{query}`)"));
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "the dashboard queries metrics nobody exports:\n  {}\ncoordinator exports: {from_coordinator:?}\nworker exports: {from_worker:?}",
+        missing.join("\n  ")
+    );
+}
+
+#[test]
+fn promql_metric_names_are_read_correctly() {
+    let q = r#"histogram_quantile(0.9, sum by (le) (rate(cgps_job_duration_seconds_bucket{run=~"cgps_x"}[5m]))) / cgps_workers_alive"#;
+    let names: Vec<String> = metric_names(q).into_iter().collect();
+    assert_eq!(names, vec!["cgps_job_duration_seconds_bucket", "cgps_workers_alive"]);
+    let json = r#"{"expr": "rate(cgps_a_total[1m])", "x": {"expr" : "cgps_b\"c\""}, "query": 3}"#;
+    assert_eq!(string_values(json, "expr"), vec!["rate(cgps_a_total[1m])", "cgps_b\"c\""]);
+    assert!(string_values(json, "query").is_empty());
+}
