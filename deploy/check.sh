@@ -5,9 +5,12 @@
 #     manifests pass `kubernetes-validate --strict`;
 #   - compose.yaml validates against the compose specification;
 #   - hadolint reports nothing on the Dockerfile;
-#   - the Grafana dashboard JSON and the Grafana/Prometheus YAML parse and fit together.
+#   - the Grafana dashboard JSON and the Grafana provisioning parse and fit together, and every
+#     PromQL query of the dashboard parses (`promtool check rules`);
+#   - `promtool check config` passes on the Prometheus config.
 # The tools come from PyPI into a virtual environment that is reused while
-# deploy/check-requirements.txt is unchanged, so a second run takes a few seconds.
+# deploy/check-requirements.txt is unchanged, so a second run takes a few seconds; promtool
+# comes from Debian's `prometheus` package (installed once, its daemon not started).
 set -euo pipefail
 
 deploy_dir="$(cd "$(dirname "$0")" && pwd)"
@@ -18,7 +21,9 @@ requirements="$deploy_dir/check-requirements.txt"
 
 step() { printf '== deploy check: %s\n' "$*"; }
 fail() { printf 'deploy check FAILED: %s\n' "$*" >&2; exit 1; }
-trap 'fail "line $LINENO: $BASH_COMMAND"' ERR
+# Name the failing command by its first line (a heredoc'd script would print whole).
+on_error() { fail "line $1: ${BASH_COMMAND%%$'\n'*}"; }
+trap 'on_error $LINENO' ERR
 
 # --- tools ------------------------------------------------------------------------------
 want="$(sha256sum "$requirements" | cut -d' ' -f1)"
@@ -33,6 +38,15 @@ bin="$venv/bin"
 for tool in kubectl kubernetes-validate check-jsonschema hadolint; do
     [[ -x "$bin/$tool" ]] || fail "$tool missing from $venv (delete it to reinstall)"
 done
+
+if ! command -v promtool >/dev/null; then
+    step "installing promtool (Debian package prometheus)"
+    [[ "$(id -u)" == 0 ]] || fail "promtool is missing: apt-get install prometheus (as root)"
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get install -y -qq --no-install-recommends prometheus >/dev/null \
+        || { apt-get update -qq && apt-get install -y -qq --no-install-recommends prometheus >/dev/null; }
+fi
+command -v promtool >/dev/null || fail "promtool still missing after installing prometheus"
 
 rendered="$(mktemp -d)"
 trap 'rm -rf "$rendered"' EXIT
@@ -63,7 +77,7 @@ findings="$("$bin/hadolint" --no-color --failure-threshold style Dockerfile)" \
 
 # --- Grafana and Prometheus ---------------------------------------------------------------
 step "Grafana dashboard, provisioning and Prometheus config"
-"$bin/python" - <<'PY'
+"$bin/python" - "$rendered/dashboard-rules.yaml" <<'PY'
 import json, pathlib, sys
 import yaml  # PyYAML, installed with kubernetes-validate
 
@@ -75,7 +89,7 @@ uids = {d["uid"]: d["type"] for d in datasources["datasources"]}
 providers = yaml.safe_load(pathlib.Path("grafana/provisioning/dashboards/dashboards.yaml").read_text())
 if not providers.get("providers"):
     die("no dashboard provider")
-yaml.safe_load(pathlib.Path("prometheus/prometheus.yml").read_text())["scrape_configs"]
+rules = []
 
 dashboards = sorted(pathlib.Path("grafana/dashboards").glob("*.json"))
 if not dashboards:
@@ -98,9 +112,21 @@ for path in dashboards:
         if not panel.get("targets"):
             die(f"{path}: panel {panel['title']!r} has no query")
         for target in panel["targets"]:
-            if ds["type"] == "prometheus" and not target.get("expr"):
+            if ds["type"] != "prometheus":
+                continue
+            if not target.get("expr"):
                 die(f"{path}: panel {panel['title']!r} has an empty PromQL query")
+            # Grafana's variables are not PromQL: stand-ins of the right kind, so promtool can
+            # parse the rest.
+            expr = target["expr"].replace("$__rate_interval", "1m").replace("$run", ".*")
+            rules.append({"record": f"dashboard:panel_{panel['id']}:{target['refId']}", "expr": expr})
     print(f"{path}: {len(ids)} panels")
+pathlib.Path(sys.argv[1]).write_text(yaml.safe_dump({"groups": [{"name": "dashboard", "rules": rules}]}))
 PY
+promtool check rules "$rendered/dashboard-rules.yaml" >/dev/null \
+    || fail "a dashboard query is not valid PromQL: $(promtool check rules "$rendered/dashboard-rules.yaml" 2>&1)"
+
+step "promtool check config prometheus/prometheus.yml"
+promtool check config prometheus/prometheus.yml
 
 step "all deploy checks passed"
