@@ -51,6 +51,8 @@ services:
       dockerfile: deploy/Dockerfile
     command: ["worker", "--coordinator", "http://coordinator:50051", "--listen", "0.0.0.0:50052", "--metrics-listen", "0.0.0.0:9101"]
     init: true
+    # SIGTERM drains a worker for up to 60 s (--drain-timeout) before it exits.
+    stop_grace_period: 75s
     environment:
       CGPS_AUTH_TOKEN: "${CGPS_AUTH_TOKEN:?export CGPS_AUTH_TOKEN first, see deploy/README.md}"
       CGPS_LOG_FORMAT: "json"

@@ -30,7 +30,9 @@ spec:
         runAsGroup: 10001
         seccompProfile:
           type: RuntimeDefault
-      terminationGracePeriodSeconds: 30
+      # SIGTERM drains a worker: it takes no new jobs and waits up to --drain-timeout (60 s by
+      # default) for its running ones, so the kubelet must wait longer than that.
+      terminationGracePeriodSeconds: 75
       containers:
         - name: worker
           image: cgps
