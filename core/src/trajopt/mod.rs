@@ -2,10 +2,27 @@
 //!
 //! | file | what it holds |
 //! |---|---|
+//! | [`params`] | [`TrajOptParams`] and the Laplace / Monte-Carlo choice |
+//! | [`iteration`] | [`optimize_iteration`] (one Algorithm 2 iteration) and [`max_entropy_distribution`] |
 //! | [`backward`] | the mean backward pass, Eq. 3–5, in perturbation coordinates |
-//! | [`eq8`] | the closed-form solution of the covariance equation, Eq. 8 |
+//! | [`line_search`] | the line search on the Lagrangian with real-dynamics rollouts |
+//! | [`covariance`] | the covariance pass: S_t forward, K_t (Eq. 7) and A_t (Eq. 8) backward |
+//! | [`eq8`] | the closed-form solution of Eq. 8 |
+//! | [`lagrangian`] | L(q), its parts, and the Eq. 6 derivatives |
+//! | [`policy_terms`] | μπ_t, μπ_x,t and Σπ by Laplace or Monte Carlo |
 //! | [`dense`] | allocation-free small dense kernels the passes share |
 
 pub mod backward;
+pub mod covariance;
 pub mod dense;
 pub mod eq8;
+pub mod iteration;
+pub mod lagrangian;
+pub mod line_search;
+pub mod params;
+pub mod policy_terms;
+
+pub use iteration::{TrajOptReport, TrajOptTimings, max_entropy_distribution, optimize_iteration};
+pub use lagrangian::{CovarianceGradients, LagrangianParts, gradients, lagrangian};
+pub use params::{PolicyTermsMode, TrajOptParams};
+pub use policy_terms::{MonteCarloDraws, PolicyTerms};

@@ -300,3 +300,37 @@ macro_rules! assert_err {
         }
     };
 }
+
+/// A q around the open-loop rollout of `u` from `x0` on `dynamics`: K_t = 0, A_t = `a0` I,
+/// S_t = `cov0` (not propagated: only K, A and the nominal matter as inputs).
+pub fn open_loop_q(
+    dynamics: &dyn Dynamics,
+    x0: &DVector<f64>,
+    u: &[DVector<f64>],
+    cov0: &DMatrix<f64>,
+    a0: f64,
+) -> cgps_core::TrajectoryDistribution {
+    let (n, m) = (dynamics.state_dim(), dynamics.action_dim());
+    let (x_hat, u_hat) =
+        cgps_core::sampling::rollout(dynamics, x0, u.len(), &mut |t, _| u[t].clone())
+            .expect("rollout");
+    let horizon = u.len();
+    cgps_core::TrajectoryDistribution::new(cgps_core::TrajectoryParts {
+        x_hat,
+        u_hat,
+        big_k: vec![DMatrix::zeros(m, n); horizon],
+        a_cov: vec![DMatrix::identity(m, m) * a0; horizon],
+        s_cov: vec![cov0.clone(); horizon],
+        initial: cgps_core::InitialState::new(x0.clone(), cov0.clone()).expect("initial state"),
+    })
+    .expect("valid q")
+}
+
+/// A stable-ish random linear system x' = (I + 0.2 R) x + B u + c.
+pub fn random_linear_system(n: usize, m: usize, seed: u64, offset: f64) -> LinearSystem {
+    LinearSystem {
+        a: DMatrix::identity(n, n) + random_matrix(n, n, seed) * 0.2,
+        b: random_matrix(n, m, seed + 1),
+        c: DVector::from_element(n, offset),
+    }
+}

@@ -1,0 +1,134 @@
+//! The line search of Algorithm 2, lines 6–10: rollouts of u_t = û_t + α k_t + K_t (x_t − x̂_t)
+//! on the real dynamics, accepted when the Lagrangian improves.
+//!
+//! The merit is the part of L(q) that the mean changes, with K_t, A_t and S_t held fixed (the
+//! paper's L(τ̂', K, A)): Σ_t ℓ_t(x̂'_t, û'_t) + Σ_t λ_t KL_t, the KL evaluated with the policy
+//! terms at the candidate nominal. The covariance part ½ tr(Σ_t ℓ_xu,xu) and the entropy are
+//! left out because they only change through relinearization, which the covariance pass
+//! accounts for afterwards.
+
+use nalgebra::DVector;
+
+use crate::cost::Cost;
+use crate::dynamics::Dynamics;
+use crate::error::{CoreError, Result};
+use crate::sampling::rollout;
+use crate::trajectory::TrajectoryDistribution;
+
+use super::backward::MeanPass;
+use super::lagrangian::{CovarianceFactors, kl_step};
+use super::policy_terms::{PolicySource, PolicyTerms};
+
+/// The accepted step, or α = 0 with the old nominal when no step improved the merit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineSearchOutcome {
+    /// The accepted α (0 when every trial was rejected).
+    pub alpha: f64,
+    /// How many rollouts were tried.
+    pub trials: usize,
+    /// The new nominal states.
+    pub x: Vec<DVector<f64>>,
+    /// The new nominal actions.
+    pub u: Vec<DVector<f64>>,
+    /// The merit at the old nominal.
+    pub merit_before: f64,
+    /// The merit at the accepted nominal.
+    pub merit_after: f64,
+}
+
+/// What the merit needs besides the candidate trajectory.
+pub struct Merit<'a> {
+    /// The cost.
+    pub cost: &'a dyn Cost,
+    /// The current distribution (its K_t, A_t, S_t are held fixed).
+    pub q: &'a TrajectoryDistribution,
+    /// A_t⁻¹ and log|A_t| of q.
+    pub factors: &'a CovarianceFactors,
+    /// The policy and λ_t, if the iteration is constrained.
+    pub policy: Option<(PolicySource<'a>, &'a [f64])>,
+}
+
+impl Merit<'_> {
+    /// Σ_t ℓ_t(x_t, u_t) + Σ_t λ_t KL_t at the nominal (x, u), with `terms` when already known.
+    pub fn evaluate(
+        &self,
+        x: &[DVector<f64>],
+        u: &[DVector<f64>],
+        terms: Option<&PolicyTerms>,
+    ) -> Result<f64> {
+        let mut total: f64 = (0..x.len()).map(|t| self.cost.value(t, &x[t], &u[t])).sum();
+        if let Some((source, lambda)) = &self.policy {
+            let owned;
+            let terms = match terms {
+                Some(terms) => terms,
+                None => {
+                    owned = source.evaluate(x, self.q.s_cov())?;
+                    &owned
+                }
+            };
+            for t in 0..x.len() {
+                let (a_inv, log_det) = (&self.factors.a_inv[t], self.factors.log_det_a[t]);
+                total += lambda[t]
+                    * kl_step(
+                        &u[t],
+                        &self.q.big_k()[t],
+                        &self.q.s_cov()[t],
+                        a_inv,
+                        log_det,
+                        terms,
+                        t,
+                    );
+            }
+        }
+        if !total.is_finite() {
+            return Err(CoreError::NonFinite { what: "line-search merit".into() });
+        }
+        Ok(total)
+    }
+}
+
+/// Tries each α of `alphas` in order from x_0 = the initial mean; accepts the first candidate
+/// whose merit is below the old one. A candidate whose rollout fails in the dynamics or whose
+/// merit is not finite is rejected.
+pub fn line_search(
+    dynamics: &dyn Dynamics,
+    merit: &Merit<'_>,
+    pass: &MeanPass,
+    alphas: &[f64],
+    terms_before: Option<&PolicyTerms>,
+) -> Result<LineSearchOutcome> {
+    let q = merit.q;
+    let merit_before = merit.evaluate(q.x_hat(), q.u_hat(), terms_before)?;
+    let mut outcome = LineSearchOutcome {
+        alpha: 0.0,
+        trials: 0,
+        x: q.x_hat().to_vec(),
+        u: q.u_hat().to_vec(),
+        merit_before,
+        merit_after: merit_before,
+    };
+    for &alpha in alphas {
+        outcome.trials += 1;
+        let mut controller = |t: usize, x: &DVector<f64>| {
+            &q.u_hat()[t] + &pass.k[t] * alpha + &pass.big_k[t] * (x - &q.x_hat()[t])
+        };
+        let (x, u) = match rollout(dynamics, q.initial().mean(), q.horizon(), &mut controller) {
+            Ok(r) => r,
+            Err(CoreError::Dynamics { .. } | CoreError::NonFinite { .. }) => continue,
+            Err(e) => return Err(e),
+        };
+        let value = match merit.evaluate(&x, &u, None) {
+            Ok(v) => v,
+            Err(CoreError::NonFinite { .. }) => continue,
+            Err(e) => return Err(e),
+        };
+        if value < merit_before {
+            outcome.alpha = alpha;
+            outcome.x = x;
+            outcome.u = u;
+            outcome.merit_after = value;
+            break;
+        }
+    }
+    Ok(outcome)
+}
