@@ -1,0 +1,99 @@
+//! `CgpsConfig`: every parameter of a run of Algorithm 1.
+
+use serde::{Deserialize, Serialize};
+
+use super::Algorithm;
+use super::baselines::BaselineParams;
+use crate::duals::DualParams;
+use crate::error::{CoreError, Result};
+use crate::fit::FitParams;
+use crate::policy::PolicyConfig;
+use crate::sampling::SampleSource;
+use crate::schedule::CostSchedule;
+use crate::trajopt::TrajOptParams;
+
+/// The parameters of one run of Algorithm 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CgpsConfig {
+    /// Which algorithm (default: CGPS).
+    pub algorithm: Algorithm,
+    /// The run's seed: every random stream derives from it (default 0).
+    pub seed: u64,
+    /// K, the number of outer iterations of Algorithm 1 (default 50).
+    pub iterations: u64,
+    /// Iterations of Algorithm 2 per trajectory job and outer iteration (default 1).
+    pub inner_iterations: usize,
+    /// Samples x_ti ~ q_i(x_t) drawn per condition and time step for the policy fit and the
+    /// KL estimates (default 10).
+    pub samples_per_condition: usize,
+    /// Where those samples come from (default: rollouts of q's controller).
+    pub sample_source: SampleSource,
+    /// The policy architecture.
+    pub policy: PolicyConfig,
+    /// Trajectory optimization (Algorithm 2).
+    pub traj_opt: TrajOptParams,
+    /// The supervised policy fit (Section 3.2).
+    pub fit: FitParams,
+    /// The dual variables λ and their step size η (Eq. 2).
+    pub duals: DualParams,
+    /// The cost-scale schedule.
+    pub cost_schedule: CostSchedule,
+    /// Parameters of the baseline algorithms (unused by CGPS).
+    pub baselines: BaselineParams,
+}
+
+impl Default for CgpsConfig {
+    fn default() -> Self {
+        Self {
+            algorithm: Algorithm::default(),
+            seed: 0,
+            iterations: 50,
+            inner_iterations: 1,
+            samples_per_condition: 10,
+            sample_source: SampleSource::default(),
+            policy: PolicyConfig::default(),
+            traj_opt: TrajOptParams::default(),
+            fit: FitParams::default(),
+            duals: DualParams::default(),
+            cost_schedule: CostSchedule::default(),
+            baselines: BaselineParams::default(),
+        }
+    }
+}
+
+impl CgpsConfig {
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, reason: &str| {
+            Err(CoreError::InvalidParameter { name: name.into(), reason: reason.into() })
+        };
+        if self.iterations == 0 {
+            return bad("iterations", "must be at least 1");
+        }
+        if self.inner_iterations == 0 {
+            return bad("inner_iterations", "must be at least 1");
+        }
+        if self.samples_per_condition == 0 {
+            return bad("samples_per_condition", "must be at least 1");
+        }
+        prefixed("policy", self.policy.validate())?;
+        prefixed("traj_opt", self.traj_opt.validate())?;
+        prefixed("fit", self.fit.validate())?;
+        prefixed("duals", self.duals.validate())?;
+        prefixed("cost_schedule", self.cost_schedule.validate())?;
+        prefixed("baselines", self.baselines.validate())?;
+        Ok(())
+    }
+}
+
+/// Puts `section.` in front of the parameter name of an `InvalidParameter` error, so that the
+/// error names the field by its path in the config file.
+pub(crate) fn prefixed(section: &str, r: Result<()>) -> Result<()> {
+    r.map_err(|e| match e {
+        CoreError::InvalidParameter { name, reason } if !name.starts_with(section) => {
+            CoreError::InvalidParameter { name: format!("{section}.{name}"), reason }
+        }
+        other => other,
+    })
+}

@@ -1,0 +1,74 @@
+//! The baselines' sample weights on hand-computed cases.
+
+use cgps_core::cgps::baselines::{
+    Rollout, cwr_training_set, cwr_weights, dagger_label, dagger_weight,
+};
+use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
+use nalgebra::{DMatrix, DVector, dmatrix, dvector};
+
+#[test]
+fn cwr_weights_match_hand_computation() {
+    // min = 1, mean = 7/3, τ = 0.5 · (7/3 − 1) = 2/3.
+    let w = cwr_weights(&[1.0, 2.0, 4.0], 0.5);
+    let expected = [1.0, (-1.5f64).exp(), (-4.5f64).exp()];
+    for (a, b) in w.iter().zip(expected) {
+        assert!((a - b).abs() < 1e-14, "{a} vs {b}");
+    }
+    // No spread: every rollout counts the same.
+    assert_eq!(cwr_weights(&[3.0, 3.0], 0.1), vec![1.0, 1.0]);
+}
+
+#[test]
+fn cwr_weights_are_per_condition() {
+    let rollout =
+        |cost: f64| Rollout { states: vec![dvector![cost]], actions: vec![dvector![1.0]], cost };
+    // Condition 0's costs are far above condition 1's, yet each condition's best rollout
+    // gets weight 1.
+    let data = cwr_training_set(
+        &[vec![rollout(100.0), rollout(101.0)], vec![rollout(1.0), rollout(2.0)]],
+        0.5,
+    )
+    .expect("training set");
+    let lambdas: Vec<f64> = data.groups().iter().map(|g| g.lambda).collect();
+    let tau: f64 = 0.5 * 0.5;
+    let expected = [1.0, (-1.0 / tau).exp(), 1.0, (-1.0 / tau).exp()];
+    for (a, b) in lambdas.iter().zip(expected) {
+        assert!((a - b).abs() < 1e-14, "{a} vs {b}");
+    }
+}
+
+fn one_step_q() -> TrajectoryDistribution {
+    TrajectoryDistribution::new(TrajectoryParts {
+        x_hat: vec![dvector![1.0, 0.0]],
+        u_hat: vec![dvector![0.5]],
+        big_k: vec![dmatrix![2.0, -1.0]],
+        a_cov: vec![dmatrix![0.25]],
+        s_cov: vec![dmatrix![4.0, 0.0; 0.0, 1.0]],
+        initial: InitialState::new(dvector![1.0, 0.0], DMatrix::identity(2, 2)).expect("initial"),
+    })
+    .expect("q")
+}
+
+#[test]
+fn dagger_weight_is_the_relative_density_under_q() {
+    let q = one_step_q();
+    // d = (2, 1), dᵀ S⁻¹ d = 4/4 + 1 = 2, so the weight is e^−1.
+    let w = dagger_weight(&q, 0, &dvector![3.0, 1.0], 1e-12).expect("weight");
+    assert!((w - (-1.0f64).exp()).abs() < 1e-9, "{w}");
+    assert!(
+        (dagger_weight(&q, 0, &dvector![1.0, 0.0], 1e-12).expect("weight") - 1.0).abs() < 1e-15
+    );
+    assert!(dagger_weight(&q, 0, &dvector![1.0], 1e-12).is_err(), "wrong state length");
+}
+
+#[test]
+fn dagger_labels_are_the_oracle_mean_action() {
+    let q = one_step_q();
+    let rollout =
+        Rollout { states: vec![dvector![3.0, 1.0]], actions: vec![DVector::zeros(1)], cost: 0.0 };
+    let labelled = dagger_label(&q, 0, &[rollout], 1e-12).expect("labels");
+    // û + K (x − x̂) = 0.5 + 2·2 − 1·1 = 3.5.
+    assert_eq!(labelled.len(), 1);
+    assert!((labelled[0].target[0] - 3.5).abs() < 1e-15);
+    assert!((labelled[0].weight - (-1.0f64).exp()).abs() < 1e-9);
+}

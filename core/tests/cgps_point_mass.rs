@@ -1,0 +1,162 @@
+//! CGPS (Algorithm 1) end to end on an analytic task: a 2-D point mass with quadratic drag
+//! that must come to rest at the origin, from 4 training and 2 held-out initial positions,
+//! with a nonlinear (softplus) policy of 12 hidden units.
+
+#[path = "common/point_mass.rs"]
+mod point_mass;
+
+use cgps_core::PolicyLinearization;
+use cgps_core::cgps::{Algorithm, Cgps, CgpsConfig, IterationRecord, run_in_process};
+use cgps_core::problem::{Problem, Split};
+use cgps_core::sampling;
+use nalgebra::DVector;
+use point_mass::{HORIZON, PointMassTask, initial_trajectories};
+
+fn config(algorithm: Algorithm, iterations: u64) -> CgpsConfig {
+    let mut config = CgpsConfig {
+        algorithm,
+        seed: 7,
+        iterations,
+        samples_per_condition: 8,
+        ..CgpsConfig::default()
+    };
+    config.policy.hidden = vec![12];
+    config.cost_schedule.ramp_iterations = 5;
+    config
+}
+
+fn train(algorithm: Algorithm, iterations: u64) -> (Cgps, Vec<IterationRecord>, PointMassTask) {
+    let task = PointMassTask::new();
+    let config = config(algorithm, iterations);
+    let q0 = initial_trajectories(&task, &config);
+    let mut cgps = Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).expect("valid run");
+    let mut records = Vec::new();
+    run_in_process(&mut cgps, &task, &mut |r| records.push(r.clone())).expect("training runs");
+    (cgps, records, task)
+}
+
+#[test]
+fn cgps_brings_policy_and_trajectories_into_agreement() {
+    let (cgps, records, task) = train(Algorithm::Cgps, 20);
+    for r in &records {
+        eprintln!(
+            "iter {:2} cost_q {:8.3} cost_pi {:8.3} kl {:9.5} lambda mean {:8.4} max {:8.4}",
+            r.iteration,
+            r.cost_q.iter().sum::<f64>(),
+            r.cost_policy.iter().sum::<f64>(),
+            r.kl.iter().sum::<f64>() / r.kl.len() as f64,
+            r.lambda.mean,
+            r.lambda.max
+        );
+    }
+    let mean_kl = |r: &IterationRecord| r.kl.iter().sum::<f64>() / r.kl.len() as f64;
+    let first = &records[0];
+    let last = records.last().expect("records");
+
+    // The KL between each q_i and π falls toward zero.
+    assert!(mean_kl(last) < 0.1 * mean_kl(first), "KL {} -> {}", mean_kl(first), mean_kl(last));
+    for (i, (&k0, &k1)) in first.kl.iter().zip(&last.kl).enumerate() {
+        assert!(k1 < k0, "condition {i}: KL {k0} -> {k1}");
+    }
+    // λ rises while the constraint is violated (KL > 0 on every iteration here).
+    for w in records.windows(2) {
+        assert!(
+            w[1].lambda.mean > w[0].lambda.mean,
+            "lambda did not rise at iteration {}",
+            w[1].iteration
+        );
+    }
+    // The deterministic policy alone is within 10% of the trajectories' cost.
+    for (i, (&cq, &cp)) in last.cost_q.iter().zip(&last.cost_policy).enumerate() {
+        assert!(cp <= 1.10 * cq, "condition {i}: policy cost {cp} vs trajectory cost {cq}");
+    }
+    // The trajectories themselves learned to reach the origin (zero action costs far more).
+    let policy = cgps.policy().expect("fitted policy");
+    // Held-out conditions: the policy brings the mass near the origin and stays cheap.
+    for i in 0..task.num_conditions(Split::Test) {
+        let c = task.condition(Split::Test, i);
+        let (xs, _) =
+            sampling::rollout(c.dynamics, c.initial.mean(), HORIZON, &mut |_, x| policy.mean(x))
+                .expect("rollout");
+        let end = xs.last().expect("states");
+        let start_dist = c.initial.mean().rows(0, 2).norm();
+        let end_dist = end.rows(0, 2).norm();
+        assert!(end_dist < 0.25 * start_dist, "held-out {i}: distance {start_dist} -> {end_dist}");
+        assert!(last.cost_policy_test[i] < 0.6 * zero_action_cost(&task, i), "held-out {i} cost");
+    }
+}
+
+fn zero_action_cost(task: &PointMassTask, i: usize) -> f64 {
+    let c = task.condition(Split::Test, i);
+    let (xs, us) =
+        sampling::rollout(c.dynamics, c.initial.mean(), HORIZON, &mut |_, _| DVector::zeros(2))
+            .expect("rollout");
+    xs.iter().zip(&us).enumerate().map(|(t, (x, u))| c.cost.value(t, x, u)).sum()
+}
+
+#[test]
+fn same_seed_gives_bitwise_identical_policy_with_one_and_two_threads() {
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(|| train(Algorithm::Cgps, 3).0.policy().expect("policy").params())
+    };
+    let one = run(1);
+    let two = run(2);
+    assert_eq!(one.len(), two.len());
+    assert!(one.iter().zip(two.iter()).all(|(a, b)| a.to_bits() == b.to_bits()), "θ differs");
+}
+
+#[test]
+fn no_constraint_ablation_holds_lambda() {
+    let (_, records, _) = train(Algorithm::NoConstraint, 3);
+    let l0 = records[0].lambda;
+    assert!(records.iter().all(|r| r.lambda == l0), "λ moved in the unconstrained ablation");
+}
+
+#[test]
+fn checkpoint_round_trip_resumes_bitwise() {
+    let task = PointMassTask::new();
+    let config = config(Algorithm::Cgps, 4);
+    let q0 = initial_trajectories(&task, &config);
+    let mut straight = Cgps::new(config.clone(), q0.clone(), 4, 2, vec![0, 1, 2, 3]).expect("run");
+    run_in_process(&mut straight, &task, &mut |_| {}).expect("train");
+
+    let mut first_half = Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).expect("run");
+    cgps_core::cgps::run_iteration(&mut first_half, &task).expect("iteration");
+    cgps_core::cgps::run_iteration(&mut first_half, &task).expect("iteration");
+    let saved = serde_json::to_string(&first_half).expect("serialize");
+    let mut resumed: Cgps = serde_json::from_str(&saved).expect("deserialize");
+    run_in_process(&mut resumed, &task, &mut |_| {}).expect("train");
+
+    let a = straight.policy().expect("policy").params();
+    let b = resumed.policy().expect("policy").params();
+    assert!(a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits()), "resumed θ differs");
+    assert_eq!(straight.history().len(), resumed.history().len());
+}
+
+#[test]
+fn steps_out_of_order_and_bad_results_are_typed_errors() {
+    let task = PointMassTask::new();
+    let config = config(Algorithm::Cgps, 2);
+    let q0 = initial_trajectories(&task, &config);
+    let mut cgps = Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).expect("run");
+    assert!(cgps.update_policy().is_err(), "policy update before any results");
+    assert!(cgps.apply_results(Vec::new()).is_err(), "results before jobs");
+    let jobs = cgps.jobs().expect("jobs");
+    let mut results: Vec<_> = jobs
+        .iter()
+        .map(|j| {
+            cgps_core::cgps::run_job(j, task.condition(Split::Train, j.condition)).expect("job")
+        })
+        .collect();
+    let missing = results[..3].to_vec();
+    assert!(cgps.apply_results(missing).is_err(), "a missing condition is rejected");
+    results[1].samples[0][0][2] = f64::NAN;
+    assert!(cgps.apply_results(results.clone()).is_err(), "a NaN sample is rejected");
+    results[1].samples[0][0][2] = 0.0;
+    cgps.apply_results(results).expect("good results are accepted after bad ones");
+    assert!(Cgps::new(CgpsConfig::default(), Vec::new(), 4, 2, vec![0]).is_err(), "no conditions");
+}
