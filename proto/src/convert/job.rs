@@ -1,0 +1,194 @@
+//! `TrajectoryJob`, `TrajectoryResult`, `JobTimings` and `Algorithm`.
+
+use cgps_core::cgps::baselines::Rollout;
+use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
+
+use super::packing::{dim, pack_vectors, unpack_vectors, wire};
+use super::trajectory::{MAX_DIM, pack_samples, unpack_samples};
+use crate::pb;
+use crate::status::FieldError;
+
+/// A required sub-message, or a violation naming it.
+fn required<T>(field: &str, v: Option<T>) -> Result<T, FieldError> {
+    v.ok_or_else(|| FieldError::new(field, "is required"))
+}
+
+/// A JSON document field decoded into a core parameter type (whose serde impl denies unknown
+/// fields), or a violation naming the field.
+fn json_field<T: serde::de::DeserializeOwned>(field: &str, text: &str) -> Result<T, FieldError> {
+    serde_json::from_str(text).map_err(|e| FieldError::new(field, e.to_string()))
+}
+
+/// A core parameter value as a JSON document field.
+fn to_json<T: serde::Serialize>(value: &T) -> String {
+    // The parameter types are plain structs and enums of numbers and strings; serializing them
+    // into memory cannot fail.
+    serde_json::to_string(value).unwrap_or_default()
+}
+
+impl From<Algorithm> for pb::Algorithm {
+    fn from(a: Algorithm) -> Self {
+        match a {
+            Algorithm::Cgps => pb::Algorithm::Cgps,
+            Algorithm::NoConstraint => pb::Algorithm::NoConstraint,
+            Algorithm::CostWeightedRegression => pb::Algorithm::CostWeightedRegression,
+            Algorithm::Dagger => pb::Algorithm::Dagger,
+        }
+    }
+}
+
+/// The algorithm of a wire enum value (proto3 enums arrive as `i32`).
+pub fn algorithm_from_wire(v: i32) -> Result<Algorithm, FieldError> {
+    match pb::Algorithm::try_from(v) {
+        Ok(pb::Algorithm::Cgps) => Ok(Algorithm::Cgps),
+        Ok(pb::Algorithm::NoConstraint) => Ok(Algorithm::NoConstraint),
+        Ok(pb::Algorithm::CostWeightedRegression) => Ok(Algorithm::CostWeightedRegression),
+        Ok(pb::Algorithm::Dagger) => Ok(Algorithm::Dagger),
+        _ => Err(FieldError::new("algorithm", format!("unknown algorithm {v}"))),
+    }
+}
+
+impl From<&TrajectoryJob> for pb::TrajectoryJob {
+    fn from(j: &TrajectoryJob) -> Self {
+        Self {
+            iteration: j.iteration,
+            condition: wire(j.condition),
+            seed: j.seed,
+            algorithm: pb::Algorithm::from(j.algorithm) as i32,
+            q: Some((&j.q).into()),
+            policy: j.policy.as_ref().map(Into::into),
+            lambda: j.lambda.clone(),
+            cost_scale: j.cost_scale,
+            inner_iterations: wire(j.inner_iterations),
+            samples: wire(j.samples),
+            sample_source_json: to_json(&j.sample_source),
+            traj_opt_json: to_json(&j.traj_opt),
+            rollouts: wire(j.rollouts),
+            baselines_json: to_json(&j.baselines),
+        }
+    }
+}
+
+impl TryFrom<pb::TrajectoryJob> for TrajectoryJob {
+    type Error = FieldError;
+    /// Decodes and then runs [`TrajectoryJob::validate`], so a job that converts is one a worker
+    /// can run.
+    fn try_from(p: pb::TrajectoryJob) -> Result<Self, FieldError> {
+        let q = required("q", p.q)?.try_into().map_err(|e: FieldError| e.within("q"))?;
+        let policy = match p.policy {
+            Some(policy) => Some(policy.try_into().map_err(|e: FieldError| e.within("policy"))?),
+            None => None,
+        };
+        let job = TrajectoryJob {
+            iteration: p.iteration,
+            condition: p.condition as usize,
+            seed: p.seed,
+            algorithm: algorithm_from_wire(p.algorithm)?,
+            q,
+            policy,
+            lambda: p.lambda,
+            cost_scale: p.cost_scale,
+            inner_iterations: dim("inner_iterations", p.inner_iterations, 10_000)?,
+            samples: dim("samples", p.samples, MAX_DIM)?,
+            sample_source: json_field("sample_source_json", &p.sample_source_json)?,
+            traj_opt: json_field("traj_opt_json", &p.traj_opt_json)?,
+            rollouts: dim("rollouts", p.rollouts, MAX_DIM)?,
+            baselines: json_field("baselines_json", &p.baselines_json)?,
+        };
+        job.validate().map_err(|e| match &e {
+            cgps_core::CoreError::InvalidParameter { name, .. }
+                if !name.contains('.') && name != "lambda" =>
+            {
+                FieldError::new(format!("traj_opt_json.{name}"), e.to_string())
+            }
+            _ => FieldError::from_core("", &e).trimmed(),
+        })?;
+        Ok(job)
+    }
+}
+
+impl From<JobTimings> for pb::JobTimings {
+    fn from(t: JobTimings) -> Self {
+        Self { traj_opt: t.traj_opt, linearize: t.linearize, sampling: t.sampling, total: t.total }
+    }
+}
+
+impl From<pb::JobTimings> for JobTimings {
+    fn from(t: pb::JobTimings) -> Self {
+        Self { traj_opt: t.traj_opt, linearize: t.linearize, sampling: t.sampling, total: t.total }
+    }
+}
+
+impl From<&TrajectoryResult> for pb::TrajectoryResult {
+    fn from(r: &TrajectoryResult) -> Self {
+        Self {
+            iteration: r.iteration,
+            condition: wire(r.condition),
+            q: Some((&r.q).into()),
+            samples: Some(pack_samples(&r.samples)),
+            nominal_cost: r.nominal_cost,
+            report_json: r.report.as_ref().map(to_json).unwrap_or_default(),
+            timings: Some(r.timings.into()),
+            rollouts: r.rollouts.iter().map(Into::into).collect(),
+        }
+    }
+}
+
+impl TryFrom<pb::TrajectoryResult> for TrajectoryResult {
+    type Error = FieldError;
+    fn try_from(p: pb::TrajectoryResult) -> Result<Self, FieldError> {
+        if !p.nominal_cost.is_finite() {
+            return Err(FieldError::new("nominal_cost", "is not finite"));
+        }
+        Ok(TrajectoryResult {
+            iteration: p.iteration,
+            condition: p.condition as usize,
+            q: required("q", p.q)?.try_into().map_err(|e: FieldError| e.within("q"))?,
+            samples: unpack_samples(required("samples", p.samples)?)
+                .map_err(|e| e.within("samples"))?,
+            nominal_cost: p.nominal_cost,
+            report: if p.report_json.is_empty() {
+                None
+            } else {
+                Some(json_field("report_json", &p.report_json)?)
+            },
+            timings: p.timings.unwrap_or_default().into(),
+            rollouts: p
+                .rollouts
+                .into_iter()
+                .enumerate()
+                .map(|(i, r)| Rollout::try_from(r).map_err(|e| e.within(&format!("rollouts[{i}]"))))
+                .collect::<Result<_, _>>()?,
+        })
+    }
+}
+
+impl From<&Rollout> for pb::Rollout {
+    fn from(r: &Rollout) -> Self {
+        Self {
+            horizon: wire(r.states.len()),
+            state_dim: wire(r.states.first().map_or(0, |x| x.len())),
+            action_dim: wire(r.actions.first().map_or(0, |u| u.len())),
+            states: pack_vectors(&r.states),
+            actions: pack_vectors(&r.actions),
+            cost: r.cost,
+        }
+    }
+}
+
+impl TryFrom<pb::Rollout> for Rollout {
+    type Error = FieldError;
+    fn try_from(p: pb::Rollout) -> Result<Self, FieldError> {
+        let t = dim("horizon", p.horizon, MAX_DIM)?;
+        let n = dim("state_dim", p.state_dim, MAX_DIM)?;
+        let m = dim("action_dim", p.action_dim, MAX_DIM)?;
+        if !p.cost.is_finite() {
+            return Err(FieldError::new("cost", "is not finite"));
+        }
+        Ok(Rollout {
+            states: unpack_vectors("states", &p.states, t, n)?,
+            actions: unpack_vectors("actions", &p.actions, t, m)?,
+            cost: p.cost,
+        })
+    }
+}

@@ -1,0 +1,167 @@
+//! `TrajectoryDistribution` and sampled states.
+
+use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
+use nalgebra::DVector;
+
+use super::packing::{dim, pack_matrices, pack_vectors, unpack_matrices, unpack_vectors, wire};
+use crate::pb;
+use crate::status::FieldError;
+
+/// The largest horizon, state or action dimension accepted from the wire.
+pub const MAX_DIM: usize = 100_000;
+
+impl From<&TrajectoryDistribution> for pb::TrajectoryDistribution {
+    fn from(q: &TrajectoryDistribution) -> Self {
+        Self {
+            horizon: wire(q.horizon()),
+            state_dim: wire(q.state_dim()),
+            action_dim: wire(q.action_dim()),
+            x_hat: pack_vectors(q.x_hat()),
+            u_hat: pack_vectors(q.u_hat()),
+            big_k: pack_matrices(q.big_k()),
+            a_cov: pack_matrices(q.a_cov()),
+            s_cov: pack_matrices(q.s_cov()),
+            initial_mean: q.initial().mean().as_slice().to_vec(),
+            initial_cov: q.initial().cov().as_slice().to_vec(),
+        }
+    }
+}
+
+impl TryFrom<pb::TrajectoryDistribution> for TrajectoryDistribution {
+    type Error = FieldError;
+    fn try_from(p: pb::TrajectoryDistribution) -> Result<Self, FieldError> {
+        let t = dim("horizon", p.horizon, MAX_DIM)?;
+        let n = dim("state_dim", p.state_dim, MAX_DIM)?;
+        let m = dim("action_dim", p.action_dim, MAX_DIM)?;
+        if t == 0 {
+            return Err(FieldError::new("horizon", "must be at least 1"));
+        }
+        if m == 0 {
+            return Err(FieldError::new("action_dim", "must be at least 1"));
+        }
+        let initial_mean = unpack_vectors("initial_mean", &p.initial_mean, 1, n)?;
+        let initial_cov = unpack_matrices("initial_cov", &p.initial_cov, 1, n, n)?;
+        let (Some(mean), Some(cov)) =
+            (initial_mean.into_iter().next(), initial_cov.into_iter().next())
+        else {
+            return Err(FieldError::new("initial_mean", "missing"));
+        };
+        let initial =
+            InitialState::new(mean, cov).map_err(|e| FieldError::from_core("initial", &e))?;
+        let parts = TrajectoryParts {
+            x_hat: unpack_vectors("x_hat", &p.x_hat, t, n)?,
+            u_hat: unpack_vectors("u_hat", &p.u_hat, t, m)?,
+            big_k: unpack_matrices("big_k", &p.big_k, t, m, n)?,
+            a_cov: unpack_matrices("a_cov", &p.a_cov, t, m, m)?,
+            s_cov: unpack_matrices("s_cov", &p.s_cov, t, n, n)?,
+            initial,
+        };
+        TrajectoryDistribution::new(parts).map_err(|e| {
+            // Core names the quantity with its time step (`a_cov[3]`); keep only the field.
+            let f = FieldError::from_core("", &e);
+            FieldError::new(
+                f.field.trim_start_matches('.').split('[').next().unwrap_or(""),
+                f.reason,
+            )
+        })
+    }
+}
+
+/// `samples[t][j]`, sample j of time step t, as packed states.
+pub fn pack_samples(samples: &[Vec<DVector<f64>>]) -> pb::StateSamples {
+    let per_step = samples.first().map_or(0, Vec::len);
+    let state_dim = samples.first().and_then(|s| s.first()).map_or(0, |x| x.len());
+    let states = samples.iter().flat_map(|xs| xs.iter().flat_map(|x| x.iter().copied())).collect();
+    pb::StateSamples {
+        horizon: wire(samples.len()),
+        per_step: wire(per_step),
+        state_dim: wire(state_dim),
+        states,
+    }
+}
+
+/// Packed states back to `samples[t][j]`, checking the shape and finiteness.
+pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<Vec<DVector<f64>>>, FieldError> {
+    let t = dim("horizon", p.horizon, MAX_DIM)?;
+    let per_step = dim("per_step", p.per_step, MAX_DIM)?;
+    let n = dim("state_dim", p.state_dim, MAX_DIM)?;
+    if per_step == 0 || n == 0 {
+        return Err(FieldError::new("per_step", "must be at least 1 sample of at least 1 state"));
+    }
+    let flat = unpack_vectors("states", &p.states, t * per_step, n)?;
+    let mut it = flat.into_iter();
+    Ok((0..t).map(|_| it.by_ref().take(per_step).collect()).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    fn q(t: usize, n: usize, m: usize) -> TrajectoryDistribution {
+        let v = |len: usize, s: f64| DVector::from_fn(len, |i, _| s + i as f64 * 0.25);
+        let spd = |k: usize, s: f64| {
+            DMatrix::from_fn(
+                k,
+                k,
+                |i, j| if i == j { s + i as f64 } else { 0.1 / (1 + i + j) as f64 },
+            )
+        };
+        let initial = InitialState::new(v(n, 0.5), spd(n, 2.0)).expect("valid initial state");
+        TrajectoryDistribution::new(TrajectoryParts {
+            x_hat: (0..t).map(|k| v(n, k as f64)).collect(),
+            u_hat: (0..t).map(|k| v(m, -(k as f64))).collect(),
+            big_k: (0..t)
+                .map(|k| DMatrix::from_fn(m, n, |i, j| (k * 100 + i * 10 + j) as f64 / 7.0))
+                .collect(),
+            a_cov: (0..t).map(|k| spd(m, 1.0 + k as f64)).collect(),
+            s_cov: (0..t).map(|k| spd(n, 2.0 + k as f64)).collect(),
+            initial,
+        })
+        .expect("valid distribution")
+    }
+
+    #[test]
+    fn trajectory_round_trips_bitwise() {
+        let original = q(5, 3, 2);
+        let wire = pb::TrajectoryDistribution::from(&original);
+        let back = TrajectoryDistribution::try_from(wire).expect("decodes");
+        assert_eq!(back, original);
+    }
+
+    #[test]
+    fn wrong_length_names_the_field() {
+        let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
+        wire.big_k.pop();
+        let e = TrajectoryDistribution::try_from(wire).expect_err("short big_k");
+        assert_eq!(e.field, "big_k");
+    }
+
+    #[test]
+    fn non_finite_and_indefinite_values_name_the_field() {
+        let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
+        wire.x_hat[5] = f64::NAN;
+        assert_eq!(TrajectoryDistribution::try_from(wire).expect_err("nan").field, "x_hat");
+        let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
+        for v in wire.a_cov.iter_mut().take(4) {
+            *v = -1.0;
+        }
+        assert_eq!(TrajectoryDistribution::try_from(wire).expect_err("indefinite").field, "a_cov");
+    }
+
+    #[test]
+    fn zero_horizon_is_refused() {
+        let mut wire = pb::TrajectoryDistribution::from(&q(2, 2, 1));
+        wire.horizon = 0;
+        assert_eq!(TrajectoryDistribution::try_from(wire).expect_err("T = 0").field, "horizon");
+    }
+
+    #[test]
+    fn samples_round_trip() {
+        let samples: Vec<Vec<DVector<f64>>> = (0..3)
+            .map(|t| (0..4).map(|j| DVector::from_element(2, (t * 4 + j) as f64)).collect())
+            .collect();
+        let back = unpack_samples(pack_samples(&samples)).expect("decodes");
+        assert_eq!(back, samples);
+    }
+}

@@ -1,0 +1,39 @@
+//! Message-size limits and the protocol version, shared by both ends of every connection.
+
+/// The version of `cgps.v1` this build speaks; a worker whose version differs is refused at
+/// registration, so that a job never reaches code that decodes it differently.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// The largest job or job result on the wire, in bytes (both directions, both ends).
+///
+/// A job carries q_i, T × (n + m + nm + m² + n²) doubles, plus the policy; a result carries the
+/// new q_i and T × N × n sample doubles. For the walker (n = 18, m = 6) that is 492 doubles per
+/// step, so T = 1000 steps is 3.9 MB for q_i, and N = 50 samples add 7.2 MB. 64 MiB leaves room
+/// for longer horizons without letting a garbage length allocate gigabytes.
+pub const MAX_JOB_MESSAGE_BYTES: usize = 64 << 20;
+
+/// The largest client request the coordinator accepts (configs are a few kilobytes) and the
+/// largest response a client accepts (policies, event batches).
+pub const MAX_CLIENT_MESSAGE_BYTES: usize = 4 << 20;
+
+/// The longest `config_toml` a SubmitRun may carry. Checked in the handler so that an oversized
+/// config is named as a field violation rather than a transport error.
+pub const MAX_CONFIG_BYTES: usize = 1 << 20;
+
+/// The number of doubles of one walker-sized job payload for horizon `t`, state dimension
+/// `n` and action dimension `m` (the q_i part only): T × (n + m + nm + m² + n²).
+pub fn trajectory_doubles(t: usize, n: usize, m: usize) -> usize {
+    t * (n + m + n * m + m * m + n * n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn job_limit_fits_a_long_walker_job_with_samples() {
+        let (t, n, m, samples) = (1000, 18, 6, 50);
+        let bytes = 8 * (trajectory_doubles(t, n, m) * 2 + t * samples * n);
+        assert!(bytes < MAX_JOB_MESSAGE_BYTES, "{bytes} bytes do not fit");
+    }
+}
