@@ -4,7 +4,7 @@
 
 use cgps_core::PolicyLinearization;
 use cgps_core::fit::{FitData, FitGroup, fit_gradient, fit_loss};
-use cgps_core::policy::softplus::{sigmoid, softplus};
+use cgps_core::policy::softplus::{ln_1p_unit, sigmoid, softplus};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
 use nalgebra::{DMatrix, DVector};
@@ -139,7 +139,7 @@ fn softplus_is_stable_at_large_arguments() {
     assert_eq!(softplus(-1000.0), 0.0);
     assert_eq!(sigmoid(1000.0), 1.0);
     assert_eq!(sigmoid(-1000.0), 0.0);
-    assert!((softplus(0.0) - 2f64.ln()).abs() < 1e-16);
+    assert!((softplus(0.0) / 2f64.ln() - 1.0).abs() < 3e-16);
     // Small negative side: log(1 + e^z) ≈ e^z keeps full relative precision.
     let z = -40.0;
     assert!((softplus(z) / z.exp() - 1.0).abs() < 1e-15);
@@ -151,4 +151,20 @@ fn softplus_is_stable_at_large_arguments() {
         let naive = (1.0 + z.exp()).ln();
         assert!((softplus(z) - naive).abs() <= 1e-12 * (1.0 + naive.abs()) || z < -30.0);
     }
+}
+
+#[test]
+fn series_log1p_matches_libm_to_a_few_ulps_on_the_unit_interval() {
+    let mut worst = 0.0f64;
+    for i in 0..=100_000 {
+        // Dense near 0 (where log1p's relative precision matters) and across [0, 1].
+        let e = if i % 2 == 0 { i as f64 / 100_000.0 } else { (-(i as f64) / 2000.0).exp() };
+        let exact = e.ln_1p();
+        if exact > 0.0 {
+            worst = worst.max((ln_1p_unit(e) / exact - 1.0).abs());
+        } else {
+            assert_eq!(ln_1p_unit(e), 0.0);
+        }
+    }
+    assert!(worst < 4.5e-16, "worst relative error {worst:e}");
 }

@@ -103,49 +103,72 @@ impl BatchPass {
             offsets.push(off);
             off += layer.weight.len() + layer.bias.len();
         }
-        let d_out = self.d_out.columns(0, cols);
-        affine_gradient(&d_out, &self.act[last - 1], cols, &mut grad[offsets[last]..]);
-        self.delta[last - 1].columns_mut(0, cols).gemm_tr(1.0, &layers[last].weight, &d_out, 0.0);
+        affine_gradient(&self.d_out, &self.act[last - 1], cols, &mut grad[offsets[last]..]);
+        gemm_wt(&mut self.delta[last - 1], &layers[last].weight, &self.d_out, cols);
         mul_slope(&mut self.delta[last - 1], &self.slope[last - 1], cols);
         for l in (0..last).rev() {
             let (below, here) = self.delta.split_at_mut(l);
-            let delta = here[0].columns(0, cols);
             let input = if l == 0 { x } else { &self.act[l - 1] };
-            affine_gradient(&delta, input, cols, &mut grad[offsets[l]..]);
+            affine_gradient(&here[0], input, cols, &mut grad[offsets[l]..]);
             if l > 0 {
-                below[l - 1].columns_mut(0, cols).gemm_tr(1.0, &layers[l].weight, &delta, 0.0);
+                gemm_wt(&mut below[l - 1], &layers[l].weight, &here[0], cols);
                 mul_slope(&mut below[l - 1], &self.slope[l - 1], cols);
             }
         }
     }
 }
 
-/// For z = W a + b over `cols` samples: ∂/∂W = δ aᵀ and ∂/∂b = Σ_j δ_j, written at the start
-/// of `grad` (W column-major, then b).
-fn affine_gradient(
-    delta: &DMatrixView<'_, f64>,
-    input: &DMatrix<f64>,
-    cols: usize,
-    grad: &mut [f64],
-) {
+/// For z = W a + b over the first `cols` samples: ∂/∂W = δ aᵀ and ∂/∂b = Σ_j δ_j, written at
+/// the start of `grad` (W column-major, then b).
+fn affine_gradient(delta: &DMatrix<f64>, input: &DMatrix<f64>, cols: usize, grad: &mut [f64]) {
     let (rows, fan_in) = (delta.nrows(), input.nrows());
-    // aᵀ as a strided view of a's storage: no copy, matrixmultiply takes the strides.
-    let input_t = DMatrixView::from_slice_with_strides(
-        &input.as_slice()[..fan_in * cols],
-        cols,
-        fan_in,
-        fan_in,
-        1,
-    );
     let (g_w, g_b) = grad.split_at_mut(rows * fan_in);
-    DMatrixViewMut::from_slice(g_w, rows, fan_in).gemm(1.0, delta, &input_t, 0.0);
+    let mut g_w = DMatrixViewMut::from_slice(g_w, rows, fan_in);
+    let delta_cols = delta.columns(0, cols);
+    if uses_matrixmultiply(rows, fan_in, cols) {
+        // aᵀ as a strided view of a's storage: no copy, matrixmultiply takes the strides.
+        let input_t = DMatrixView::from_slice_with_strides(
+            &input.as_slice()[..fan_in * cols],
+            cols,
+            fan_in,
+            fan_in,
+            1,
+        );
+        g_w.gemm(1.0, &delta_cols, &input_t, 0.0);
+    } else {
+        g_w.gemm(1.0, &delta_cols, &input.columns(0, cols).transpose(), 0.0);
+    }
     let g_b = &mut g_b[..rows];
     g_b.fill(0.0);
-    for j in 0..cols {
-        for (g, d) in g_b.iter_mut().zip(delta.column(j).iter()) {
+    for col in delta.as_slice()[..rows * cols].chunks_exact(rows) {
+        for (g, d) in g_b.iter_mut().zip(col) {
             *g += d;
         }
     }
+}
+
+/// y ← Wᵀ δ over the first `cols` columns.
+///
+/// nalgebra's `gemm_tr` does not use matrixmultiply, but `gemm` on a transposed strided view
+/// of W's storage does (matrixmultiply takes any strides). nalgebra 0.35's own small-matrix
+/// path mis-indexes such views, so they are used only where nalgebra hands the product to
+/// matrixmultiply ([`uses_matrixmultiply`]).
+fn gemm_wt(y: &mut DMatrix<f64>, w: &DMatrix<f64>, delta: &DMatrix<f64>, cols: usize) {
+    let (rows, fan_in) = w.shape();
+    let mut y = y.columns_mut(0, cols);
+    let delta = delta.columns(0, cols);
+    if uses_matrixmultiply(fan_in, cols, rows) {
+        let w_t = DMatrixView::from_slice_with_strides(w.as_slice(), fan_in, rows, rows, 1);
+        y.gemm(1.0, &w_t, &delta, 0.0);
+    } else {
+        y.gemm_tr(1.0, w, &delta, 0.0);
+    }
+}
+
+/// Whether nalgebra 0.35's `gemm` of a (rows × inner)·(inner × cols) product calls
+/// matrixmultiply: each of the three sizes must exceed its `SMALL_DIM` of 5.
+fn uses_matrixmultiply(rows: usize, cols: usize, inner: usize) -> bool {
+    rows > 5 && cols > 5 && inner > 5
 }
 
 /// δ ← δ ⊙ softplus'(z) over the first `cols` columns.
