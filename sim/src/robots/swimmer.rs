@@ -1,0 +1,128 @@
+//! The swimmer: a planar chain of capsule links in a viscous fluid, actuated at its joints.
+//!
+//! No gravity, no ground. Each link feels anisotropic viscous drag (large across the link,
+//! small along it), applied as an external force and torque every step; that asymmetry is
+//! what lets an undulating chain swim. The root (link 0) is the head; the chain extends
+//! along +x from it at the zero pose, so swimming "forward" means moving in −x with the head
+//! leading, or +x tail-first: the cost targets the root's x velocity and lets the optimizer
+//! find the gait.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, invalid};
+use crate::robots::{DragModel, JointModel, LinkAxis, LinkModel, RobotModel};
+
+/// Parameters of the swimmer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwimmerParams {
+    /// Number of links, 2..=10. Default 3 (n = 2 (2 + links) = 10, m = links − 1 = 2).
+    pub links: usize,
+    /// Length of each link, m. Default 1.
+    pub link_length: f64,
+    /// Capsule radius of each link, m. Default 0.05.
+    pub link_radius: f64,
+    /// Mass of each link, kg. Default 1.
+    pub link_mass: f64,
+    /// Joint angle limits ±, rad. Default 1.7 (about 100°).
+    pub joint_limit: f64,
+    /// Torque limit of every joint, N·m. Default 5.
+    pub torque_limit: f64,
+    /// Drag coefficient across a link, N·s/m per metre of length. Default 10.
+    pub drag_normal: f64,
+    /// Drag coefficient along a link, N·s/m per metre of length. Default 0.5.
+    pub drag_tangential: f64,
+    /// Reflected rotor inertia per joint, kg·m². Default 0.
+    pub armature: f64,
+    /// Physics sub-steps per time step. Default 2.
+    pub solver_iterations: usize,
+}
+
+impl Default for SwimmerParams {
+    fn default() -> Self {
+        Self {
+            links: 3,
+            link_length: 1.0,
+            link_radius: 0.05,
+            link_mass: 1.0,
+            joint_limit: 1.7,
+            torque_limit: 5.0,
+            drag_normal: 10.0,
+            drag_tangential: 0.5,
+            armature: 0.0,
+            solver_iterations: 2,
+        }
+    }
+}
+
+impl SwimmerParams {
+    /// Checks every documented range; errors name the field under `robot`.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !(2..=10).contains(&self.links) {
+            return Err(invalid("robot.links", format!("must be in 2..=10, got {}", self.links)));
+        }
+        for (name, v) in [
+            ("robot.link_length", self.link_length),
+            ("robot.link_radius", self.link_radius),
+            ("robot.link_mass", self.link_mass),
+            ("robot.joint_limit", self.joint_limit),
+            ("robot.torque_limit", self.torque_limit),
+            ("robot.drag_normal", self.drag_normal),
+        ] {
+            if !pos(v) {
+                return Err(invalid(name, format!("must be finite and > 0, got {v}")));
+            }
+        }
+        if !(self.drag_tangential.is_finite() && self.drag_tangential >= 0.0) {
+            return Err(invalid("robot.drag_tangential", "must be finite and >= 0"));
+        }
+        if !(self.armature.is_finite() && self.armature >= 0.0) {
+            return Err(invalid("robot.armature", "must be finite and >= 0"));
+        }
+        if self.joint_limit >= std::f64::consts::PI {
+            return Err(invalid("robot.joint_limit", "must be below π"));
+        }
+        if !(1..=16).contains(&self.solver_iterations) {
+            return Err(invalid("robot.solver_iterations", "must be in 1..=16"));
+        }
+        Ok(())
+    }
+
+    /// The kinematic tree.
+    pub fn model(&self) -> RobotModel {
+        let half = self.link_length / 2.0;
+        let links = (0..self.links)
+            .map(|i| LinkModel {
+                name: format!("link{i}"),
+                length: self.link_length,
+                radius: self.link_radius,
+                mass: self.link_mass,
+                axis: LinkAxis::X,
+            })
+            .collect();
+        let joints = (1..self.links)
+            .map(|i| JointModel {
+                name: format!("joint{}", i - 1),
+                parent: i - 1,
+                child: i,
+                anchor_parent: [half, 0.0],
+                anchor_child: [-half, 0.0],
+                limits: [-self.joint_limit, self.joint_limit],
+                torque_limit: self.torque_limit,
+                armature: self.armature,
+                damping: 0.0,
+            })
+            .collect();
+        RobotModel {
+            name: "swimmer".into(),
+            links,
+            joints,
+            gravity: [0.0, 0.0],
+            drag: Some(DragModel { normal: self.drag_normal, tangential: self.drag_tangential }),
+            ground_contact: false,
+            friction: 0.0,
+            solver_iterations: self.solver_iterations,
+        }
+    }
+}

@@ -1,0 +1,267 @@
+//! [`Task`]: a built [`TaskSpec`] — the dynamics, cost and p(x_1) of every condition — as a
+//! `cgps_core::Problem`, with its success test.
+
+use cgps_core::{Condition, InitialState, Problem, Split};
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::cost::TaskCost;
+use crate::dynamics::RobotDynamics;
+use crate::error::{Result, SimError};
+use crate::robots::walker::joint;
+use crate::robots::{RobotModel, WalkerParams};
+use crate::spec::{ConditionSpec, RobotSpec, TaskSpec};
+
+/// One built condition.
+struct BuiltCondition {
+    dynamics: RobotDynamics,
+    cost: TaskCost,
+    initial: InitialState,
+}
+
+/// A task ready to run: every condition's dynamics, cost and initial-state distribution.
+pub struct Task {
+    spec: TaskSpec,
+    model: RobotModel,
+    train: Vec<BuiltCondition>,
+    test: Vec<BuiltCondition>,
+}
+
+/// The outcome of [`Task::success`] for one rollout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuccessReport {
+    /// Whether the rollout met every threshold.
+    pub success: bool,
+    /// (x_root(end) − x_root(start)) / duration, m/s.
+    pub mean_forward_velocity: f64,
+    /// Walker: whether the torso went below the height threshold or beyond the angle bound at
+    /// some step. Always false for the swimmer.
+    pub fell: bool,
+    /// Lowest torso height above the ground over the rollout, m.
+    pub min_height: f64,
+    /// Largest |root angle| over the rollout, rad.
+    pub max_abs_angle: f64,
+    /// Mean cost per time step over the rollout.
+    pub mean_cost: f64,
+}
+
+impl TaskSpec {
+    /// Validates the spec and builds every condition.
+    pub fn build(&self) -> Result<Task> {
+        self.validate()?;
+        let model = match &self.robot {
+            RobotSpec::Swimmer(p) => p.model(),
+            RobotSpec::Walker(p) => p.model(),
+        };
+        let build = |c: &ConditionSpec| -> Result<BuiltCondition> {
+            let terrain = c.terrain.build();
+            let dynamics = RobotDynamics::new(model.clone(), terrain.clone(), c.push, self.dt())?;
+            let cost = TaskCost::new(self.cost(), model.state_dim(), model.action_dim(), terrain);
+            let initial = self.initial_state(c)?;
+            Ok(BuiltCondition { dynamics, cost, initial })
+        };
+        let train = self.train.iter().map(build).collect::<Result<Vec<_>>>()?;
+        let test = self.test.iter().map(build).collect::<Result<Vec<_>>>()?;
+        Ok(Task { spec: self.clone(), model, train, test })
+    }
+
+    /// The robot's nominal initial state: the swimmer straight and at rest; the walker at rest
+    /// in a double stance (leg 0 ahead, leg 1 behind, feet flat on flat ground).
+    pub fn nominal_initial_state(&self) -> DVector<f64> {
+        match &self.robot {
+            RobotSpec::Swimmer(p) => DVector::zeros(2 * (p.links + 2)),
+            RobotSpec::Walker(p) => walker_double_stance(p),
+        }
+    }
+
+    fn initial_state(&self, c: &ConditionSpec) -> Result<InitialState> {
+        let mut mean = self.nominal_initial_state();
+        let n = mean.len();
+        let p = &c.initial;
+        let mut rng = ChaCha12Rng::seed_from_u64(p.seed ^ 0x696e_6974_6961_6c00);
+        for i in 1..n {
+            let std = if i < n / 2 { p.position_std } else { p.velocity_std };
+            let z: f64 = StandardNormal.sample(&mut rng);
+            mean[i] += std * z;
+        }
+        let mut cov = DMatrix::from_diagonal_element(n, n, p.spread_std * p.spread_std);
+        cov[(0, 0)] = 0.0;
+        Ok(InitialState::new(mean, cov)?)
+    }
+}
+
+/// Hip angle of each leg in the initial double stance, rad.
+const STANCE_HIP: f64 = 0.25;
+
+fn walker_double_stance(p: &WalkerParams) -> DVector<f64> {
+    let mut x = DVector::zeros(18);
+    let leg = p.thigh_length + p.shin_length;
+    x[1] = p.torso_length / 2.0
+        + leg * STANCE_HIP.cos()
+        + p.ankle_height
+        + crate::robots::walker::FOOT_RADIUS;
+    for (i, hip) in [(0, STANCE_HIP), (1, -STANCE_HIP)] {
+        x[3 + joint::hip(i)] = hip;
+        // feet flat: torso (0) + hip + knee (0) + ankle = 0
+        x[3 + joint::ankle(i)] = -hip;
+    }
+    x
+}
+
+impl Task {
+    /// The spec this task was built from.
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+
+    /// The robot's kinematic description.
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    /// The time step, s.
+    pub fn dt(&self) -> f64 {
+        self.spec.dt()
+    }
+
+    fn conditions(&self, split: Split) -> &[BuiltCondition] {
+        match split {
+            Split::Train => &self.train,
+            Split::Test => &self.test,
+        }
+    }
+
+    fn get(&self, split: Split, i: usize) -> Result<&BuiltCondition> {
+        let conds = self.conditions(split);
+        conds.get(i).ok_or_else(|| SimError::InvalidParameter {
+            name: "condition".into(),
+            reason: format!("{split:?} condition {i} does not exist (there are {})", conds.len()),
+        })
+    }
+
+    /// The dynamics of condition `i` of `split`.
+    pub fn dynamics(&self, split: Split, i: usize) -> Result<&RobotDynamics> {
+        Ok(&self.get(split, i)?.dynamics)
+    }
+
+    /// The cost of condition `i` of `split`.
+    pub fn cost(&self, split: Split, i: usize) -> Result<&TaskCost> {
+        Ok(&self.get(split, i)?.cost)
+    }
+
+    /// p(x_1) of condition `i` of `split`.
+    pub fn initial(&self, split: Split, i: usize) -> Result<&InitialState> {
+        Ok(&self.get(split, i)?.initial)
+    }
+
+    /// The state indices the policy sees. The walker leaves out root x (index 0), the swimmer
+    /// root x and y (indices 0 and 1): the task is the same wherever the robot is, so a policy
+    /// that saw its absolute position would have to learn that invariance from data.
+    pub fn policy_inputs(&self) -> Vec<usize> {
+        let first = match self.spec.robot {
+            RobotSpec::Swimmer(_) => 2,
+            RobotSpec::Walker(_) => 1,
+        };
+        (first..self.model.state_dim()).collect()
+    }
+
+    /// Whether a rollout `xs` (T states, with actions `us`) of condition `i` of `split`
+    /// succeeded, with the thresholds of `TaskSpec::success`:
+    /// - walker: the torso centre stays at least `min_height` above the ground below it and
+    ///   |torso angle| ≤ `max_torso_angle` at every step, and the mean forward velocity is at
+    ///   least `velocity_fraction` × the cost's target velocity;
+    /// - swimmer: the mean forward velocity reaches `velocity_fraction` × the target.
+    pub fn success(
+        &self,
+        split: Split,
+        i: usize,
+        xs: &[DVector<f64>],
+        us: &[DVector<f64>],
+    ) -> Result<SuccessReport> {
+        let cond = self.get(split, i)?;
+        let (n, m) = (self.model.state_dim(), self.model.action_dim());
+        if xs.len() < 2 {
+            return Err(SimError::DimensionMismatch {
+                what: "xs (number of states)".into(),
+                expected: 2,
+                got: xs.len(),
+            });
+        }
+        for (t, x) in xs.iter().enumerate() {
+            if x.len() != n {
+                return Err(SimError::DimensionMismatch {
+                    what: format!("xs[{t}]"),
+                    expected: n,
+                    got: x.len(),
+                });
+            }
+            if x.iter().any(|v| !v.is_finite()) {
+                return Err(SimError::NonFinite { what: "xs".into(), t });
+            }
+        }
+        for (t, u) in us.iter().enumerate() {
+            if u.len() != m {
+                return Err(SimError::DimensionMismatch {
+                    what: format!("us[{t}]"),
+                    expected: m,
+                    got: u.len(),
+                });
+            }
+        }
+        let s = &self.spec.success;
+        let duration = (xs.len() - 1) as f64 * self.dt();
+        let mean_forward_velocity = (xs[xs.len() - 1][0] - xs[0][0]) / duration;
+        let min_height =
+            xs.iter().map(|x| cond.cost.height_above_ground(x)).fold(f64::INFINITY, f64::min);
+        let max_abs_angle = xs.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
+        let fell = match self.spec.robot {
+            RobotSpec::Swimmer(_) => false,
+            RobotSpec::Walker(_) => min_height < s.min_height || max_abs_angle > s.max_torso_angle,
+        };
+        let target = cond.cost.params().target_velocity;
+        let fast_enough = mean_forward_velocity >= s.velocity_fraction * target;
+        let mean_cost = if us.is_empty() {
+            0.0
+        } else {
+            use cgps_core::Cost as _;
+            xs.iter().zip(us).enumerate().map(|(t, (x, u))| cond.cost.value(t, x, u)).sum::<f64>()
+                / us.len() as f64
+        };
+        Ok(SuccessReport {
+            success: !fell && fast_enough,
+            mean_forward_velocity,
+            fell,
+            min_height,
+            max_abs_angle,
+            mean_cost,
+        })
+    }
+}
+
+impl Problem for Task {
+    fn state_dim(&self) -> usize {
+        self.model.state_dim()
+    }
+
+    fn action_dim(&self) -> usize {
+        self.model.action_dim()
+    }
+
+    fn horizon(&self) -> usize {
+        self.spec.horizon()
+    }
+
+    fn num_conditions(&self, split: Split) -> usize {
+        self.conditions(split).len()
+    }
+
+    /// Panics if `i >= num_conditions(split)` (the trait's contract); use [`Task::dynamics`]
+    /// and friends for a checked lookup.
+    fn condition(&self, split: Split, i: usize) -> Condition<'_> {
+        let c = &self.conditions(split)[i];
+        Condition { dynamics: &c.dynamics, cost: &c.cost, initial: &c.initial }
+    }
+}

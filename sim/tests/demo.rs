@@ -1,0 +1,20 @@
+//! The SIMBICON-style controller walks for 10 s without falling on flat ground and on four
+//! seeded 10° terrains.
+
+mod common;
+
+use cgps_core::Split;
+
+#[test]
+fn demo_walks_ten_seconds_on_flat_ground_and_four_terrains() {
+    let seeds = [0, 1, 2, 3];
+    let task = common::walker_task(&seeds, 1000);
+    for i in 0..=seeds.len() {
+        let demo = common::demo(&task, i, 1000);
+        let report = task.success(Split::Train, i, &demo.x, &demo.u).expect("report");
+        let distance = demo.x[999][0] - demo.x[0][0];
+        assert!(!report.fell, "condition {i} fell: {report:?}");
+        assert!(distance > 3.0, "condition {i} walked only {distance:.2} m in 10 s");
+        assert!(demo.steps >= 10, "condition {i} took only {} steps", demo.steps);
+    }
+}

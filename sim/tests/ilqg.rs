@@ -1,0 +1,54 @@
+//! Initialization: iLQG from rest makes the swimmer swim forward, and DDP tracking of the
+//! demonstration gives a walking q(τ).
+
+use cgps_core::{Dynamics, Problem, Split};
+use cgps_sim::TaskSpec;
+
+#[test]
+fn ilqg_makes_the_swimmer_swim_forward() {
+    let task = TaskSpec::swimmer_default().build().expect("swimmer");
+    let init = task.initial_trajectory(0).expect("iLQG");
+    let sol = &init.solution;
+    let first = sol.cost_history[0];
+    eprintln!(
+        "iLQG: {} iterations, converged {}, cost {first} -> {}",
+        sol.iterations, sol.converged, sol.cost
+    );
+    assert!(sol.cost < 0.8 * first, "iLQG barely improved the cost: {first} -> {}", sol.cost);
+    let report = task.success(Split::Train, 0, &sol.x, &sol.u).expect("report");
+    assert!(
+        report.mean_forward_velocity > 0.1,
+        "mean forward velocity {}",
+        report.mean_forward_velocity
+    );
+    // The second half moves forward too (a gait, not a single lunge).
+    let half = sol.x.len() / 2;
+    let late = (sol.x[sol.x.len() - 1][0] - sol.x[half][0])
+        / ((sol.x.len() - 1 - half) as f64 * task.dt());
+    assert!(late > 0.05, "late forward velocity {late}");
+    let q = &init.q;
+    assert_eq!(q.horizon(), task.horizon());
+    assert_eq!(q.x_hat(), &sol.x[..]);
+}
+
+#[test]
+fn tracking_the_demonstration_gives_a_walking_distribution() {
+    let mut spec = TaskSpec::walker_default();
+    spec.horizon = Some(120);
+    spec.init.ilqg.max_iterations = 8;
+    let task = spec.build().expect("walker");
+    let init = task.initial_trajectory(0).expect("DDP tracking");
+    let sol = &init.solution;
+    assert_eq!(init.demo_x.len(), 120);
+    assert!(sol.cost <= sol.cost_history[0]);
+    let report = task.success(Split::Train, 0, &sol.x, &sol.u).expect("report");
+    assert!(!report.fell, "tracked trajectory fell: {report:?}");
+    // q's nominal is the real rollout of its actions.
+    let d = task.dynamics(Split::Train, 0).expect("dynamics");
+    let q = &init.q;
+    for t in 0..task.horizon() - 1 {
+        let next = d.step(t, &q.x_hat()[t], &q.u_hat()[t]).expect("step");
+        assert!((next - &q.x_hat()[t + 1]).amax() < 1e-9, "x_hat is not a rollout at t = {t}");
+    }
+    assert_eq!(task.num_conditions(Split::Train), 1);
+}
