@@ -78,7 +78,7 @@ pub fn linearize(
     check_trajectory(x, u, n, m)?;
     check::matrix(|| "noise".into(), noise, n, n)?;
     check::psd("noise", 0, noise)?;
-    let steps: Vec<Result<(DMatrix<f64>, DMatrix<f64>, DVector<f64>)>> = (0..x.len() - 1)
+    let steps: Vec<Result<StepModel>> = (0..x.len() - 1)
         .into_par_iter()
         .map(|t| linearize_step(dynamics, t, &x[t], &u[t], params))
         .collect();
@@ -116,13 +116,16 @@ pub(crate) fn check_trajectory(
     Ok(())
 }
 
+/// (f_x, f_u, f_c) of one transition.
+type StepModel = (DMatrix<f64>, DMatrix<f64>, DVector<f64>);
+
 fn linearize_step(
     dynamics: &dyn Dynamics,
     t: usize,
     x: &DVector<f64>,
     u: &DVector<f64>,
     params: &FdParams,
-) -> Result<(DMatrix<f64>, DMatrix<f64>, DVector<f64>)> {
+) -> Result<StepModel> {
     let (n, m) = (x.len(), u.len());
     let f0 = step_checked(dynamics, t, x, u)?;
     let (f_x, f_u) = match dynamics.jacobians(t, x, u) {

@@ -15,6 +15,9 @@ use crate::linearize::step_checked;
 use crate::rng::Rng;
 use crate::trajectory::TrajectoryDistribution;
 
+/// The T states x_0..x_{T−1} and T actions of a rollout.
+pub type StatesAndActions = (Vec<DVector<f64>>, Vec<DVector<f64>>);
+
 /// Runs `controller` on `dynamics` from `x0` for `horizon` steps: u_t = controller(t, x_t),
 /// x_{t+1} = f_t(x_t, u_t). Returns the T states x_0..x_{T−1} and the T actions.
 ///
@@ -25,7 +28,7 @@ pub fn rollout(
     x0: &DVector<f64>,
     horizon: usize,
     controller: &mut dyn FnMut(usize, &DVector<f64>) -> DVector<f64>,
-) -> Result<(Vec<DVector<f64>>, Vec<DVector<f64>>)> {
+) -> Result<StatesAndActions> {
     let (n, m) = (dynamics.state_dim(), dynamics.action_dim());
     check::vector(|| "x0".into(), x0, n)?;
     if horizon == 0 {

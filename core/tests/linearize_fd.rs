@@ -21,10 +21,13 @@ fn trajectory(
     (x, u)
 }
 
+/// Analytic (f_x, f_u) at (x, u).
+type Jacobians<'a> = dyn Fn(&DVector<f64>, &DVector<f64>) -> (DMatrix<f64>, DMatrix<f64>) + 'a;
+
 /// Largest error of the FD linearization of `dynamics` against `analytic`.
 fn fd_error(
     dynamics: &dyn Dynamics,
-    analytic: &dyn Fn(&DVector<f64>, &DVector<f64>) -> (DMatrix<f64>, DMatrix<f64>),
+    analytic: &Jacobians<'_>,
     method: FdMethod,
     epsilon: f64,
 ) -> f64 {

@@ -68,10 +68,9 @@ struct Vars {
 fn propagate(s: &Setup, v: &Vars) -> Vec<DMatrix<f64>> {
     let mut out = vec![s.s0.clone()];
     for t in 0..T - 1 {
-        if let Some((ts, ov)) = &v.s_override {
-            if *ts == t {
-                out[t] = ov.clone();
-            }
+        if let Some((ts, ov)) = v.s_override.as_ref().filter(|(ts, _)| *ts == t) {
+            debug_assert_eq!(*ts, t);
+            out[t] = ov.clone();
         }
         let closed = &s.sys.a + &s.sys.b * &v.big_k[t];
         out.push(
@@ -80,14 +79,13 @@ fn propagate(s: &Setup, v: &Vars) -> Vec<DMatrix<f64>> {
                 + &s.noise,
         );
     }
-    if let Some((ts, ov)) = &v.s_override {
-        if *ts == T - 1 {
-            out[T - 1] = ov.clone();
-        }
+    if let Some((_, ov)) = v.s_override.as_ref().filter(|(ts, _)| *ts == T - 1) {
+        out[T - 1] = ov.clone();
     }
     out
 }
 
+#[allow(clippy::needless_range_loop)]
 /// L(q) = Σ_t ℓ + ½tr(Σℓ'') − ½log|A| + λ_t KL_t for a quadratic cost and linear policy.
 fn closed_form_lagrangian(s: &Setup, v: &Vars) -> f64 {
     let s_cov = propagate(s, v);

@@ -69,6 +69,7 @@ pub struct MeanPassWorkspace {
     q_ux: DMatrix<f64>,
     q_uu: DMatrix<f64>,
     q_ux_t: DMatrix<f64>,
+    p: DMatrix<f64>,
     f_x_t: DMatrix<f64>,
     f_u_t: DMatrix<f64>,
     v_f_x: DMatrix<f64>,
@@ -101,6 +102,7 @@ impl MeanPassWorkspace {
             q_ux: DMatrix::zeros(m, n),
             q_uu: DMatrix::zeros(m, m),
             q_ux_t: DMatrix::zeros(n, m),
+            p: DMatrix::zeros(n, n),
             f_x_t: DMatrix::zeros(n, n),
             f_u_t: DMatrix::zeros(m, n),
             v_f_x: DMatrix::zeros(n, n),
@@ -154,7 +156,7 @@ pub fn mean_pass(
         let lambda = pull.map_or(0.0, |p| p.lambda[t]);
         if let Some(p) = pull.filter(|_| lambda > 0.0) {
             ws.h.zip_apply(&p.a_inv[t], |h, a| *h += lambda * a);
-            ws.g.gemm(-lambda, &p.a_inv[t], &p.mu_x[t], 1.0);
+            dense::gemm_small(-lambda, &p.a_inv[t], &p.mu_x[t], 1.0, &mut ws.g);
             ws.mu_gap.copy_from(&p.mu[t]);
             ws.mu_gap -= &u_hat[t];
             ws.g_u.gemv(-lambda, &p.a_inv[t], &ws.mu_gap, 1.0);
@@ -226,9 +228,10 @@ fn value_update(
     u_hat: &[DVector<f64>],
     t: usize,
 ) {
-    // W = Q_uu K + Q_ux, w_u = Q_uu k + Q_u: then Kᵀ Q_uu K + Kᵀ Q_ux = Kᵀ W.
+    // With W = ½ Q_uu K + Q_ux and P = Kᵀ W: Kᵀ Q_uu K + Kᵀ Q_ux + Q_xu K = P + Pᵀ, one
+    // n×m×n product instead of two.
     ws.w.copy_from(&ws.q_ux);
-    ws.w.gemm(1.0, &ws.q_uu, big_k, 1.0);
+    dense::gemm_small(0.5, &ws.q_uu, big_k, 1.0, &mut ws.w);
     ws.w_u.copy_from(&ws.q_u);
     ws.w_u.gemv(1.0, &ws.q_uu, k, 1.0);
     big_k.transpose_to(&mut ws.k_t);
@@ -236,15 +239,15 @@ fn value_update(
     ws.v_x.copy_from(&ws.q_x);
     ws.v_x.gemv(1.0, &ws.k_t, &ws.w_u, 1.0);
     ws.v_x.gemv(1.0, &ws.q_ux_t, k, 1.0);
+    ws.p.gemm(1.0, &ws.k_t, &ws.w, 0.0);
     ws.v_xx.copy_from(&ws.q_xx);
-    ws.v_xx.gemm(1.0, &ws.k_t, &ws.w, 1.0);
-    ws.v_xx.gemm(1.0, &ws.q_ux_t, big_k, 1.0);
+    dense::add_with_transpose(&mut ws.v_xx, &ws.p);
     if let Some(p) = pull {
         // λ Dᵀ A⁻¹ D and λ Dᵀ A⁻¹ (k − δμ), D = K − μπ_x.
         ws.diff.copy_from(big_k);
         ws.diff -= &p.mu_x[t];
         ws.diff.transpose_to(&mut ws.diff_t);
-        ws.a_inv_diff.gemm(1.0, &p.a_inv[t], &ws.diff, 0.0);
+        dense::gemm_small(1.0, &p.a_inv[t], &ws.diff, 0.0, &mut ws.a_inv_diff);
         ws.v_xx.gemm(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0);
         // k − δμ = k − (μπ − û).
         ws.mu_gap.copy_from(k);

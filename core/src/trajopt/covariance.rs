@@ -64,7 +64,7 @@ pub struct CovarianceWorkspace {
     q_ux: DMatrix<f64>,
     q_uu: DMatrix<f64>,
     q_reg: DMatrix<f64>,
-    q_ux_t: DMatrix<f64>,
+    p: DMatrix<f64>,
     f_x_t: DMatrix<f64>,
     f_u_t: DMatrix<f64>,
     v_f_x: DMatrix<f64>,
@@ -102,7 +102,7 @@ impl CovarianceWorkspace {
             q_ux: z(m, n),
             q_uu: z(m, m),
             q_reg: z(m, m),
-            q_ux_t: z(n, m),
+            p: z(n, n),
             f_x_t: z(n, n),
             f_u_t: z(m, n),
             v_f_x: z(n, n),
@@ -339,17 +339,17 @@ fn iterate_k_a(
             return Err(CoreError::NotPositiveDefinite { what: "q_uu + lambda a_inv".into(), t });
         }
         ws.k_new.copy_from(&ws.q_ux);
-        ws.k_new.gemm(-lambda, &ws.a_inv, mu_x, 1.0);
+        dense::gemm_small(-lambda, &ws.a_inv, mu_x, 1.0, &mut ws.k_new);
         dense::cholesky_solve_in_place(&ws.chol, &mut ws.k_new);
         ws.k_new.neg_mut();
         // M = Σπ + δδᵀ + D S Dᵀ with D = K − μπ_x.
         ws.diff.copy_from(&ws.k_new);
         ws.diff -= mu_x;
-        ws.diff_s.gemm(1.0, &ws.diff, s, 0.0);
+        dense::gemm_small(1.0, &ws.diff, s, 0.0, &mut ws.diff_s);
         ws.diff.transpose_to(&mut ws.diff_t);
         ws.m_mat.copy_from(&terms.sigma);
         ws.m_mat.ger(1.0, &ws.delta, &ws.delta, 1.0);
-        ws.m_mat.gemm(1.0, &ws.diff_s, &ws.diff_t, 1.0);
+        dense::gemm_small(1.0, &ws.diff_s, &ws.diff_t, 1.0, &mut ws.m_mat);
         dense::symmetrize(&mut ws.m_mat);
         ws.eq8.solve_into(&ws.m_mat, lambda, t, &mut ws.a_new, &mut ws.a_inv_new)?;
         let change = dense::max_abs_diff(&ws.k_new, big_k).max(dense::max_abs_diff(&ws.a_new, a));
@@ -370,18 +370,18 @@ fn value_update(
     policy: Option<(&PolicyTerms, f64)>,
     t: usize,
 ) {
+    // With W = ½ Q_uu K + Q_ux and P = Kᵀ W: Kᵀ Q_uu K + Kᵀ Q_ux + Q_xu K = P + Pᵀ.
     ws.w.copy_from(&ws.q_ux);
-    ws.w.gemm(1.0, &ws.q_uu, big_k, 1.0);
+    dense::gemm_small(0.5, &ws.q_uu, big_k, 1.0, &mut ws.w);
     big_k.transpose_to(&mut ws.k_t);
-    ws.q_ux.transpose_to(&mut ws.q_ux_t);
+    ws.p.gemm(1.0, &ws.k_t, &ws.w, 0.0);
     ws.v_xx.copy_from(&ws.q_xx);
-    ws.v_xx.gemm(1.0, &ws.k_t, &ws.w, 1.0);
-    ws.v_xx.gemm(1.0, &ws.q_ux_t, big_k, 1.0);
+    dense::add_with_transpose(&mut ws.v_xx, &ws.p);
     if let Some((terms, lambda)) = policy {
         ws.diff.copy_from(big_k);
         ws.diff -= &terms.mu_x[t];
         ws.diff.transpose_to(&mut ws.diff_t);
-        ws.a_inv_diff.gemm(1.0, &ws.a_inv, &ws.diff, 0.0);
+        dense::gemm_small(1.0, &ws.a_inv, &ws.diff, 0.0, &mut ws.a_inv_diff);
         ws.v_xx.gemm(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0);
     }
     dense::symmetrize(&mut ws.v_xx);

@@ -61,9 +61,17 @@ pub struct Eq8Solver {
     vectors: DMatrix<f64>,
     w: DMatrix<f64>,
     b: DVector<f64>,
+    /// The eigenvectors of the previous solve, used as a warm start.
+    basis: DMatrix<f64>,
+    warm: bool,
+    /// Warm starts since the last cold solve: products of rotations slowly lose
+    /// orthogonality, so the chain is restarted every [`Self::MAX_CHAIN`] solves.
+    chain: usize,
 }
 
 impl Eq8Solver {
+    const MAX_CHAIN: usize = 64;
+
     /// Buffers for m×m problems.
     pub fn new(dim: usize) -> Self {
         Self {
@@ -75,6 +83,9 @@ impl Eq8Solver {
             vectors: DMatrix::zeros(dim, dim),
             w: DMatrix::zeros(dim, dim),
             b: DVector::zeros(dim),
+            basis: DMatrix::zeros(dim, dim),
+            warm: false,
+            chain: 0,
         }
     }
 
@@ -84,6 +95,8 @@ impl Eq8Solver {
             return Err(CoreError::NotPositiveDefinite { what: "q_uu (Eq. 8)".into(), t });
         }
         dense::lower_inverse_into(&self.l, &mut self.l_inv);
+        // The previous eigenbasis stays a valid (orthonormal) warm start for a new Q; along a
+        // smooth trajectory it is also a good one.
         Ok(())
     }
 
@@ -97,14 +110,33 @@ impl Eq8Solver {
         a_inv: &mut DMatrix<f64>,
     ) -> Result<()> {
         // C = Lᵀ M L.
-        self.tmp.gemm(1.0, m, &self.l, 0.0);
-        self.l.tr_mul_to(&self.tmp, &mut self.c);
+        dense::mul_small_into(m, &self.l, &mut self.tmp);
+        dense::tr_mul_small_into(&self.l, &self.tmp, &mut self.c);
         dense::symmetrize(&mut self.c);
-        if !dense::jacobi_eigen(&mut self.c, &mut self.values, &mut self.vectors) {
+        // Repeated solves (the K/A iterations, neighbouring time steps) see similar C, so C is first
+        // rotated into the previous eigenbasis U: UᵀCU is nearly diagonal and Jacobi converges
+        // in a sweep or two; the eigenvectors are then U times those of UᵀCU.
+        if self.warm {
+            dense::mul_small_into(&self.c, &self.basis, &mut self.tmp);
+            dense::tr_mul_small_into(&self.basis, &self.tmp, &mut self.c);
+            dense::symmetrize(&mut self.c);
+        }
+        if !dense::jacobi_eigen(&mut self.c, &mut self.values, &mut self.w) {
             return Err(CoreError::NoConvergence {
                 solver: "Eq. 8 eigendecomposition".into(),
                 reason: format!("Jacobi sweeps did not converge at t = {t}"),
             });
+        }
+        if self.warm {
+            dense::mul_small_into(&self.basis, &self.w, &mut self.vectors);
+        } else {
+            self.vectors.copy_from(&self.w);
+        }
+        self.basis.copy_from(&self.vectors);
+        self.chain += 1;
+        self.warm = self.chain < Self::MAX_CHAIN;
+        if !self.warm {
+            self.chain = 0;
         }
         let scale = self.values.amax().max(f64::MIN_POSITIVE);
         for i in 0..self.b.len() {
@@ -118,12 +150,44 @@ impl Eq8Solver {
             }
         }
         // A = L⁻ᵀ V diag(b) Vᵀ L⁻¹ = W diag(b) Wᵀ with W = L⁻ᵀ V.
-        self.l_inv.tr_mul_to(&self.vectors, &mut self.w);
+        dense::tr_mul_small_into(&self.l_inv, &self.vectors, &mut self.w);
         dense::scaled_outer_into(&self.w, &self.b, a);
         // A⁻¹ = L V diag(1/b) Vᵀ Lᵀ.
-        self.w.gemm(1.0, &self.l, &self.vectors, 0.0);
+        dense::mul_small_into(&self.l, &self.vectors, &mut self.w);
         self.b.apply(|b| *b = 1.0 / *b);
         dense::scaled_outer_into(&self.w, &self.b, a_inv);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spd(n: usize, seed: u64, shift: f64) -> DMatrix<f64> {
+        let mut s = seed.wrapping_add(17);
+        let b = DMatrix::from_fn(n, n, |_, _| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        });
+        &b * b.transpose() + DMatrix::identity(n, n) * shift
+    }
+
+    #[test]
+    fn warm_started_solves_match_cold_solves_over_long_chains() {
+        // One solver reused across many Q and M (as in the covariance pass) must give what a
+        // fresh solve gives, including past the chain restart.
+        let mut solver = Eq8Solver::new(6);
+        let (mut a, mut a_inv) = (DMatrix::zeros(6, 6), DMatrix::zeros(6, 6));
+        for i in 0..300u64 {
+            let q = spd(6, i / 5, 0.1);
+            let m = spd(6, 1000 + i, 1e-3);
+            let lambda = [0.0, 0.3, 1.0, 10.0, 1e4][(i % 5) as usize];
+            solver.factor(&q, 0).expect("factor");
+            solver.solve_into(&m, lambda, 0, &mut a, &mut a_inv).expect("solve");
+            let cold = solve(&q, &m, lambda).expect("solve");
+            assert!((&a - &cold).amax() < 1e-10 * cold.amax(), "step {i}");
+            assert!((&a * &a_inv - DMatrix::identity(6, 6)).amax() < 1e-8, "step {i}");
+        }
     }
 }
