@@ -191,6 +191,7 @@ fn run() {
         })
     };
     let cold = batch(&mut || {
+        solver.forget_warm_start();
         solver.factor(black_box(&q), 0).expect("factor");
         solver.solve_into(black_box(&m_mat), 10.0, 0, &mut a, &mut a_inv_out).expect("solve");
         black_box(&a);

@@ -72,7 +72,10 @@ pub struct CovarianceWorkspace {
     h: DMatrix<f64>,
     chol: DMatrix<f64>,
     a_inv: DMatrix<f64>,
-    k_new: DMatrix<f64>,
+    r_s_r: DMatrix<f64>,
+    stacked_left: DMatrix<f64>,
+    stacked_right: DMatrix<f64>,
+    m_half: DMatrix<f64>,
     a_new: DMatrix<f64>,
     a_start: DMatrix<f64>,
     a_inv_new: DMatrix<f64>,
@@ -110,7 +113,10 @@ impl CovarianceWorkspace {
             h: z(m, m),
             chol: z(m, m),
             a_inv: z(m, m),
-            k_new: z(m, n),
+            r_s_r: z(m, m),
+            stacked_left: z(n, 2 * m),
+            stacked_right: z(2 * m, n),
+            m_half: z(m, m),
             a_new: z(m, m),
             a_start: z(m, m),
             a_inv_new: z(m, m),
@@ -308,8 +314,15 @@ fn regularize(ws: &mut CovarianceWorkspace, t: usize, params: &TrajOptParams) ->
     }
 }
 
-/// The inner loop of lines 15–18: K by Eq. 7, then A by Eq. 8, until both stop changing.
+/// The inner loop of lines 15–18: K by Eq. 7, then A by Eq. 8, until A stops changing.
 /// Returns the number of iterations used.
+///
+/// The loop never forms K: with H = Q_uu + λA⁻¹, Eq. 7 gives
+/// D = K − μπ_x = −H⁻¹ (Q_ux − λA⁻¹μπ_x + H μπ_x) = −H⁻¹ R with R = Q_ux + Q_uu μπ_x, which
+/// does not depend on A. So D S Dᵀ = H⁻¹ (R S Rᵀ) H⁻¹ with the m×m matrix P = R S Rᵀ formed
+/// once per time step, and each iteration works on m×m matrices only. K = μπ_x − H⁻¹R is
+/// formed once at the end (from the last H, as in the paper's order K then A), and since K
+/// depends on A only through H, A converging means K has converged too.
 #[allow(clippy::too_many_arguments)]
 fn iterate_k_a(
     ws: &mut CovarianceWorkspace,
@@ -329,60 +342,72 @@ fn iterate_k_a(
     ws.delta.copy_from(&u_hat[t]);
     ws.delta -= &terms.mu[t];
     let mu_x = &terms.mu_x[t];
+    // R = Q_ux + Q_uu μπ_x (m×n) and P = R S Rᵀ (m×m).
+    ws.diff.copy_from(&ws.q_ux);
+    dense::gemm_small(1.0, &ws.q_reg, mu_x, 1.0, &mut ws.diff);
+    dense::gemm_small(1.0, &ws.diff, s, 0.0, &mut ws.diff_s);
+    ws.diff.transpose_to(&mut ws.diff_t);
+    dense::gemm_small(1.0, &ws.diff_s, &ws.diff_t, 0.0, &mut ws.r_s_r);
     let mut used = 0;
     for _ in 0..params.inner_iterations {
         used += 1;
-        // Eq. 7: K = −(Q_uu + λA⁻¹)⁻¹ (Q_ux − λ A⁻¹ μπ_x).
+        // Eq. 7 through H = Q_uu + λA⁻¹.
         ws.h.copy_from(&ws.q_reg);
         ws.h.zip_apply(&ws.a_inv, |h, a| *h += lambda * a);
         if !dense::cholesky_into(&ws.h, &mut ws.chol) {
             return Err(CoreError::NotPositiveDefinite { what: "q_uu + lambda a_inv".into(), t });
         }
-        ws.k_new.copy_from(&ws.q_ux);
-        dense::gemm_small(-lambda, &ws.a_inv, mu_x, 1.0, &mut ws.k_new);
-        dense::cholesky_solve_in_place(&ws.chol, &mut ws.k_new);
-        ws.k_new.neg_mut();
-        // M = Σπ + δδᵀ + D S Dᵀ with D = K − μπ_x.
-        ws.diff.copy_from(&ws.k_new);
-        ws.diff -= mu_x;
-        dense::gemm_small(1.0, &ws.diff, s, 0.0, &mut ws.diff_s);
-        ws.diff.transpose_to(&mut ws.diff_t);
-        ws.m_mat.copy_from(&terms.sigma);
+        // M = Σπ + δδᵀ + H⁻¹ P H⁻¹.
+        ws.m_half.copy_from(&ws.r_s_r);
+        dense::cholesky_solve_in_place(&ws.chol, &mut ws.m_half);
+        ws.m_half.transpose_to(&mut ws.m_mat);
+        dense::cholesky_solve_in_place(&ws.chol, &mut ws.m_mat);
+        ws.m_mat += &terms.sigma;
         ws.m_mat.ger(1.0, &ws.delta, &ws.delta, 1.0);
-        dense::gemm_small(1.0, &ws.diff_s, &ws.diff_t, 1.0, &mut ws.m_mat);
         dense::symmetrize(&mut ws.m_mat);
         ws.eq8.solve_into(&ws.m_mat, lambda, t, &mut ws.a_new, &mut ws.a_inv_new)?;
-        let change = dense::max_abs_diff(&ws.k_new, big_k).max(dense::max_abs_diff(&ws.a_new, a));
-        big_k.copy_from(&ws.k_new);
+        let change = dense::max_abs_diff(&ws.a_new, a);
         a.copy_from(&ws.a_new);
         ws.a_inv.copy_from(&ws.a_inv_new);
         if change <= params.inner_tolerance {
             break;
         }
     }
+    // K = μπ_x − H⁻¹ R with the last H.
+    big_k.copy_from(&ws.diff);
+    dense::cholesky_solve_in_place(&ws.chol, big_k);
+    big_k.neg_mut();
+    *big_k += mu_x;
     Ok(used)
 }
 
 /// V_xx = Q_xx + Kᵀ Q_ux + Q_xu K + Kᵀ Q_uu K + λ Dᵀ A⁻¹ D (= 2 L_S, Eq. 6).
+///
+/// Written as Q_xx + P + Pᵀ with P = [Kᵀ Dᵀ] [½ Q_uu K + Q_ux; ½ λ A⁻¹ D], a single
+/// n×2m×n product.
 fn value_update(
     ws: &mut CovarianceWorkspace,
     big_k: &DMatrix<f64>,
     policy: Option<(&PolicyTerms, f64)>,
     t: usize,
 ) {
-    // With W = ½ Q_uu K + Q_ux and P = Kᵀ W: Kᵀ Q_uu K + Kᵀ Q_ux + Q_xu K = P + Pᵀ.
+    let m = big_k.nrows();
+    ws.stacked_left.fill(0.0);
+    ws.stacked_right.fill(0.0);
     ws.w.copy_from(&ws.q_ux);
     dense::gemm_small(0.5, &ws.q_uu, big_k, 1.0, &mut ws.w);
     big_k.transpose_to(&mut ws.k_t);
-    ws.p.gemm(1.0, &ws.k_t, &ws.w, 0.0);
-    ws.v_xx.copy_from(&ws.q_xx);
-    dense::add_with_transpose(&mut ws.v_xx, &ws.p);
+    ws.stacked_left.columns_mut(0, m).copy_from(&ws.k_t);
+    ws.stacked_right.rows_mut(0, m).copy_from(&ws.w);
     if let Some((terms, lambda)) = policy {
         ws.diff.copy_from(big_k);
         ws.diff -= &terms.mu_x[t];
         ws.diff.transpose_to(&mut ws.diff_t);
-        dense::gemm_small(1.0, &ws.a_inv, &ws.diff, 0.0, &mut ws.a_inv_diff);
-        ws.v_xx.gemm(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0);
+        dense::gemm_small(0.5 * lambda, &ws.a_inv, &ws.diff, 0.0, &mut ws.a_inv_diff);
+        ws.stacked_left.columns_mut(m, m).copy_from(&ws.diff_t);
+        ws.stacked_right.rows_mut(m, m).copy_from(&ws.a_inv_diff);
     }
-    dense::symmetrize(&mut ws.v_xx);
+    ws.p.gemm(1.0, &ws.stacked_left, &ws.stacked_right, 0.0);
+    ws.v_xx.copy_from(&ws.q_xx);
+    dense::add_with_transpose(&mut ws.v_xx, &ws.p);
 }

@@ -214,7 +214,7 @@ pub fn jacobi_eigen(
     let v = vectors.as_mut_slice();
     let total: f64 = a.iter().map(|x| x * x).sum();
     let mut converged = n <= 1;
-    for _ in 0..MAX_SWEEPS {
+    for sweep in 0..MAX_SWEEPS {
         let mut off = 0.0;
         for q in 1..n {
             for p in 0..q {
@@ -225,6 +225,9 @@ pub fn jacobi_eigen(
             converged = true;
             break;
         }
+        // The first sweeps skip entries well below the average off-diagonal size (the
+        // threshold strategy of cyclic Jacobi), which saves rotations on warm starts.
+        let skip_below = if sweep < 3 { 0.2 * (off / (n * n) as f64).sqrt() } else { 0.0 };
         for q in 1..n {
             for p in 0..q {
                 let apq = a[p + q * n];
@@ -234,6 +237,9 @@ pub fn jacobi_eigen(
                 if apq.abs() <= 1e-3 * f64::EPSILON * (app.abs() + aqq.abs()) {
                     a[p + q * n] = 0.0;
                     a[q + p * n] = 0.0;
+                    continue;
+                }
+                if apq.abs() < skip_below {
                     continue;
                 }
                 let theta = (aqq - app) / (2.0 * apq);

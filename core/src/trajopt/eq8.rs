@@ -100,6 +100,12 @@ impl Eq8Solver {
         Ok(())
     }
 
+    /// Drops the warm start, so the next solve decomposes C from scratch.
+    pub fn forget_warm_start(&mut self) {
+        self.warm = false;
+        self.chain = 0;
+    }
+
     /// Solves Eq. 8 for the Q of the last [`Self::factor`], writing A and A⁻¹.
     pub fn solve_into(
         &mut self,
