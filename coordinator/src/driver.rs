@@ -1,0 +1,229 @@
+//! The loop that drives one run through Algorithm 1:
+//! `jobs → workers → apply_results → update_policy → update_duals → evaluate →
+//! finish_iteration → checkpoint → event`, the CPU-heavy steps on the blocking pool.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use cgps_core::cgps::{Cgps, IterationRecord, TrajectoryResult};
+use cgps_core::{Problem, Split};
+use cgps_sim::Task;
+use tracing::Instrument;
+
+use crate::checkpoint;
+use crate::error::CoordinatorError;
+use crate::events::{EventKind, RunState};
+use crate::metrics::{Metrics, RunLabel};
+use crate::run::RunHandle;
+use crate::scheduler::Scheduler;
+
+/// What every run's driver shares.
+pub struct DriverContext {
+    /// Dispatches jobs.
+    pub scheduler: Scheduler,
+    /// Where checkpoints live.
+    pub data_dir: PathBuf,
+    /// The metrics.
+    pub metrics: Arc<Metrics>,
+}
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, CoordinatorError> {
+    tokio::task::spawn_blocking(f).await.map_err(|e| CoordinatorError::Internal(e.to_string()))
+}
+
+/// Drives `handle` to its end, starting from `cgps` (a resumed run) or from scratch.
+///
+/// A run that ends (succeeded, failed, cancelled) gets a final event and checkpoint. When
+/// the coordinator shuts down, the task is simply dropped: the last checkpoint stays, and the
+/// run resumes from it on the next start.
+pub async fn drive(handle: Arc<RunHandle>, ctx: Arc<DriverContext>, cgps: Option<Cgps>) {
+    let span = tracing::info_span!("run", run = %handle.id);
+    async move {
+        let (cgps, outcome) = iterate(&handle, &ctx, cgps).await;
+        let (state, message) = match outcome {
+            Ok(()) => (RunState::Succeeded, "all iterations done".to_string()),
+            Err(CoordinatorError::Cancelled) => {
+                (RunState::Cancelled, "cancelled by a client".to_string())
+            }
+            Err(CoordinatorError::ShuttingDown) => return,
+            Err(e) => (RunState::Failed, e.to_string()),
+        };
+        if state == RunState::Failed {
+            tracing::error!(error = %message, "run failed");
+        } else {
+            tracing::info!(state = state.name(), "run ended");
+        }
+        if let Err(e) = transition(&handle, &ctx, cgps, state, &message).await {
+            tracing::error!(error = %e, "cannot write the final checkpoint");
+        }
+    }
+    .instrument(span)
+    .await
+}
+
+/// Publishes a state change after checkpointing it; returns the run state back.
+async fn transition(
+    handle: &Arc<RunHandle>,
+    ctx: &Arc<DriverContext>,
+    cgps: Option<Cgps>,
+    state: RunState,
+    message: &str,
+) -> Result<Option<Cgps>, CoordinatorError> {
+    let event = handle.next_event(EventKind::State { state, message: message.to_string() });
+    let error = if state == RunState::Failed { message } else { "" };
+    let mut ck = handle.checkpoint_with(state, error, &event);
+    ck.cgps = cgps;
+    let data_dir = ctx.data_dir.clone();
+    let (ck, written) = blocking(move || {
+        let r = checkpoint::write(&data_dir, &ck);
+        (ck, r)
+    })
+    .await?;
+    written?;
+    handle.publish(event, ck.cgps.as_ref());
+    Ok(ck.cgps)
+}
+
+/// Builds the task (on the blocking pool).
+async fn build_task(handle: &RunHandle) -> Result<Arc<Task>, CoordinatorError> {
+    let spec = handle.config.task.clone();
+    blocking(move || spec.build().map(Arc::new).map_err(|e| CoordinatorError::Task(e.to_string())))
+        .await?
+}
+
+/// Line 1 of Algorithm 1: the initial trajectory distributions and the fresh policy.
+async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, CoordinatorError> {
+    let task = task.clone();
+    let config = handle.config.cgps.clone();
+    blocking(move || {
+        let initial =
+            task.initial_trajectories().map_err(|e| CoordinatorError::Task(e.to_string()))?;
+        Ok(Cgps::new(config, initial, task.state_dim(), task.action_dim(), task.policy_inputs())?)
+    })
+    .await?
+}
+
+/// One iteration's coordinator-side compute, after the jobs: lines 4–6 of Algorithm 1.
+fn step(
+    cgps: &mut Cgps,
+    task: &dyn Problem,
+    results: Vec<TrajectoryResult>,
+) -> Result<IterationRecord, CoordinatorError> {
+    cgps.apply_results(results)?;
+    cgps.update_policy()?;
+    cgps.update_duals()?;
+    let evaluation = cgps.evaluate(task)?;
+    Ok(cgps.finish_iteration(evaluation)?.clone())
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 }
+}
+
+fn update_metrics(metrics: &Metrics, run: &str, record: &IterationRecord) {
+    let label = RunLabel { run: run.to_string() };
+    metrics.iteration.get_or_create(&label).set(record.iteration as i64 + 1);
+    metrics.cost_q.get_or_create(&label).set(mean(&record.cost_q));
+    metrics.cost_policy.get_or_create(&label).set(mean(&record.cost_policy));
+    metrics.kl.get_or_create(&label).set(mean(&record.kl));
+    metrics.lambda_mean.get_or_create(&label).set(record.lambda.mean);
+    metrics.policy_fit.observe(record.timings.fit);
+}
+
+/// Runs iterations until the run is finished or something stops it; gives the state back.
+async fn iterate(
+    handle: &Arc<RunHandle>,
+    ctx: &Arc<DriverContext>,
+    cgps: Option<Cgps>,
+) -> (Option<Cgps>, Result<(), CoordinatorError>) {
+    let task = match build_task(handle).await {
+        Ok(t) => t,
+        Err(e) => return (cgps, Err(e)),
+    };
+    let resumed = cgps.is_some();
+    let cgps = match cgps {
+        Some(c) => c,
+        None => match initialize(handle, &task).await {
+            Ok(c) => c,
+            Err(e) => return (None, Err(e)),
+        },
+    };
+    let message = if resumed {
+        format!("resumed from the checkpoint after iteration {}", cgps.iteration())
+    } else {
+        format!(
+            "{} training conditions, {} held out",
+            task.num_conditions(Split::Train),
+            task.num_conditions(Split::Test)
+        )
+    };
+    let mut cgps = match transition(handle, ctx, Some(cgps), RunState::Running, &message).await {
+        Ok(Some(c)) => c,
+        Ok(None) => {
+            return (None, Err(CoordinatorError::Internal("checkpoint lost the run state".into())));
+        }
+        Err(e) => return (None, Err(e)),
+    };
+    let spec = Arc::new(handle.config.task_spec_json());
+    let mut cancel = handle.cancel_signal();
+    while !cgps.is_finished() {
+        if *cancel.borrow() {
+            return (Some(cgps), Err(CoordinatorError::Cancelled));
+        }
+        let k = cgps.iteration();
+        let span = tracing::info_span!("iteration", run = %handle.id, iteration = k);
+        let jobs = match cgps.jobs() {
+            Ok(j) => j,
+            Err(e) => return (Some(cgps), Err(e.into())),
+        };
+        let results = match ctx
+            .scheduler
+            .run_jobs(&handle.id, &spec, jobs, &mut cancel)
+            .instrument(span.clone())
+            .await
+        {
+            Ok(r) => r,
+            Err(e) => return (Some(cgps), Err(e)),
+        };
+        let (task2, span2) = (task.clone(), span.clone());
+        let stepped = blocking(move || {
+            let r = span2.in_scope(|| step(&mut cgps, task2.as_ref(), results));
+            (cgps, r)
+        })
+        .await;
+        let record = match stepped {
+            Ok((c, Ok(record))) => {
+                cgps = c;
+                record
+            }
+            Ok((c, Err(e))) => return (Some(c), Err(e)),
+            Err(e) => return (None, Err(e)),
+        };
+        update_metrics(&ctx.metrics, &handle.id, &record);
+        let event = handle.next_event(EventKind::Iteration(record));
+        let mut ck = handle.checkpoint_with(RunState::Running, "", &event);
+        ck.cgps = Some(cgps);
+        let data_dir = ctx.data_dir.clone();
+        let written = blocking(move || {
+            let _s = span.enter();
+            let r = checkpoint::write(&data_dir, &ck);
+            (ck.cgps, r)
+        })
+        .await;
+        match written {
+            Ok((Some(c), Ok(()))) => cgps = c,
+            Ok((c, Err(e))) => return (c, Err(e)),
+            Ok((None, Ok(()))) | Err(_) => {
+                return (
+                    None,
+                    Err(CoordinatorError::Internal("checkpoint lost the run state".into())),
+                );
+            }
+        }
+        handle.publish(event, Some(&cgps));
+        tracing::info!(iteration = k, "iteration done");
+    }
+    (Some(cgps), Ok(()))
+}

@@ -1,0 +1,177 @@
+//! `RunHandle`: one run's shared status, event history and cancel signal.
+//!
+//! The run's driver is the only writer of events; API handlers read. Events are numbered
+//! from 0 without gaps, and an event is published only after the checkpoint that contains
+//! it is on disk, so a client that saw iteration k's event knows a restart resumes after k.
+
+use std::sync::{Mutex, MutexGuard};
+
+use cgps_core::cgps::Cgps;
+use cgps_core::policy::GaussianMlpPolicy;
+use cgps_proto::pb;
+use tokio::sync::watch;
+
+use crate::checkpoint::{CHECKPOINT_VERSION, Checkpoint};
+use crate::events::{EventKind, RunEvent, RunState, now_ms};
+use crate::run_config::RunConfig;
+
+/// The mutable part of a run.
+#[derive(Debug, Clone)]
+pub struct RunStatus {
+    /// The state.
+    pub state: RunState,
+    /// Why it failed (empty otherwise).
+    pub error: String,
+    /// Completed iterations.
+    pub completed_iterations: u64,
+    /// Every event so far.
+    pub events: Vec<RunEvent>,
+    /// The latest policy and the number of completed iterations it comes from.
+    pub policy: Option<(u64, GaussianMlpPolicy)>,
+}
+
+/// One run.
+pub struct RunHandle {
+    /// The run's id.
+    pub id: String,
+    /// The parsed config.
+    pub config: RunConfig,
+    /// The resolved config, TOML (compared on idempotent resubmission).
+    pub config_toml: String,
+    /// Submission time, ms since the Unix epoch.
+    pub created_unix_ms: u64,
+    // A std mutex: held only to copy or append, never across an await.
+    status: Mutex<RunStatus>,
+    events_len: watch::Sender<u64>,
+    cancel: watch::Sender<bool>,
+}
+
+impl RunHandle {
+    /// A new run in `state` with the given history.
+    pub fn new(id: String, config: RunConfig, created_unix_ms: u64, status: RunStatus) -> Self {
+        let config_toml = config.to_toml();
+        let (events_len, _) = watch::channel(status.events.len() as u64);
+        let (cancel, _) = watch::channel(false);
+        Self {
+            id,
+            config,
+            config_toml,
+            created_unix_ms,
+            status: Mutex::new(status),
+            events_len,
+            cancel,
+        }
+    }
+
+    /// A run restored from its checkpoint.
+    pub fn from_checkpoint(c: &Checkpoint, config: RunConfig) -> Self {
+        let policy = c.cgps.as_ref().and_then(|g| g.policy().map(|p| (g.iteration(), p.clone())));
+        let status = RunStatus {
+            state: c.state,
+            error: c.error.clone(),
+            completed_iterations: c.cgps.as_ref().map_or(0, Cgps::iteration),
+            events: c.events.clone(),
+            policy,
+        };
+        Self::new(c.run_id.clone(), config, c.created_unix_ms, status)
+    }
+
+    fn lock(&self) -> MutexGuard<'_, RunStatus> {
+        self.status.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// A copy of the status.
+    pub fn status(&self) -> RunStatus {
+        self.lock().clone()
+    }
+
+    /// The state.
+    pub fn state(&self) -> RunState {
+        self.lock().state
+    }
+
+    /// The event that would be published next with `kind` (not yet published).
+    pub fn next_event(&self, kind: EventKind) -> RunEvent {
+        RunEvent { sequence: self.lock().events.len() as u64, unix_ms: now_ms(), kind }
+    }
+
+    /// The checkpoint of the run as it will be once `event` (from [`Self::next_event`]) is
+    /// published with `state`; `cgps` is filled by the caller.
+    pub fn checkpoint_with(&self, state: RunState, error: &str, event: &RunEvent) -> Checkpoint {
+        let s = self.lock();
+        let mut events = s.events.clone();
+        events.push(event.clone());
+        Checkpoint {
+            version: CHECKPOINT_VERSION,
+            run_id: self.id.clone(),
+            config_toml: self.config_toml.clone(),
+            created_unix_ms: self.created_unix_ms,
+            state,
+            error: error.to_string(),
+            events,
+            cgps: None,
+        }
+    }
+
+    /// Publishes `event` (whose checkpoint is on disk) and updates the status from it.
+    pub fn publish(&self, event: RunEvent, cgps: Option<&Cgps>) {
+        let len = {
+            let mut s = self.lock();
+            match &event.kind {
+                EventKind::State { state, message } => {
+                    s.state = *state;
+                    if *state == RunState::Failed {
+                        s.error = message.clone();
+                    }
+                }
+                EventKind::Iteration(_) => {}
+            }
+            if let Some(g) = cgps {
+                s.completed_iterations = g.iteration();
+                if let Some(p) = g.policy() {
+                    s.policy = Some((g.iteration(), p.clone()));
+                }
+            }
+            s.events.push(event);
+            s.events.len() as u64
+        };
+        self.events_len.send_replace(len);
+    }
+
+    /// Events from `from` on, and whether the run has ended (so no more will come).
+    pub fn events_from(&self, from: u64) -> (Vec<RunEvent>, bool) {
+        let s = self.lock();
+        let start = (from as usize).min(s.events.len());
+        (s.events[start..].to_vec(), s.state.is_terminal())
+    }
+
+    /// Changes whenever an event is published.
+    pub fn subscribe(&self) -> watch::Receiver<u64> {
+        self.events_len.subscribe()
+    }
+
+    /// Asks the driver to stop the run.
+    pub fn cancel(&self) {
+        self.cancel.send_replace(true);
+    }
+
+    /// Turns true when the run is cancelled.
+    pub fn cancel_signal(&self) -> watch::Receiver<bool> {
+        self.cancel.subscribe()
+    }
+
+    /// The wire summary.
+    pub fn to_pb(&self) -> pb::Run {
+        let s = self.lock();
+        pb::Run {
+            run_id: self.id.clone(),
+            state: pb::RunState::from(s.state) as i32,
+            completed_iterations: s.completed_iterations,
+            total_iterations: self.config.cgps.iterations,
+            error: s.error.clone(),
+            config_toml: self.config_toml.clone(),
+            created_unix_ms: self.created_unix_ms,
+            next_sequence: s.events.len() as u64,
+        }
+    }
+}

@@ -1,0 +1,238 @@
+//! One iteration's jobs → workers: every attempt has a deadline, a lost or slow worker's job
+//! is re-dispatched with the next attempt number, an application error fails the run at once,
+//! and only the first good result per condition is kept.
+//!
+//! Retrying is safe because a job is deterministic in `(seed, iteration, condition)`: any
+//! attempt on any worker returns bitwise the same result.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use cgps_core::cgps::{TrajectoryJob, TrajectoryResult};
+use cgps_proto::pb;
+use futures::stream::{FuturesUnordered, StreamExt};
+use tokio::sync::watch;
+use tonic::Code;
+use tracing::Instrument;
+
+use crate::error::CoordinatorError;
+use crate::metrics::Metrics;
+use crate::workers::{Lease, WorkerPool};
+
+/// What the scheduler needs besides the jobs.
+#[derive(Clone)]
+pub struct Scheduler {
+    /// The workers.
+    pub pool: Arc<WorkerPool>,
+    /// The metrics.
+    pub metrics: Arc<Metrics>,
+    /// Deadline of one attempt.
+    pub job_timeout: Duration,
+    /// Attempts per job before the run fails.
+    pub max_attempts: u32,
+}
+
+/// How an attempt ended.
+enum Outcome {
+    Done(Box<TrajectoryResult>),
+    /// Worth another attempt (lost worker, deadline, refusal, malformed answer).
+    Retry(String),
+    /// Not worth another attempt: the run fails.
+    Fatal(String),
+}
+
+/// Whether a worker's status means the job itself is bad (no retry can help).
+fn is_application_error(code: Code) -> bool {
+    matches!(
+        code,
+        Code::InvalidArgument | Code::FailedPrecondition | Code::OutOfRange | Code::Unimplemented
+    )
+}
+
+impl Scheduler {
+    /// Runs every job to a result, in any order, and returns the results sorted by condition.
+    ///
+    /// Waits for workers when none is free. Returns early with `Cancelled` when `cancel`
+    /// turns true, or `JobFailed` on an application error or when a job runs out of attempts.
+    pub async fn run_jobs(
+        &self,
+        run_id: &str,
+        task_spec_json: &Arc<String>,
+        jobs: Vec<TrajectoryJob>,
+        cancel: &mut watch::Receiver<bool>,
+    ) -> Result<Vec<TrajectoryResult>, CoordinatorError> {
+        let wire: Vec<Arc<pb::TrajectoryJob>> =
+            jobs.iter().map(|j| Arc::new(pb::TrajectoryJob::from(j))).collect();
+        let mut results: Vec<Option<TrajectoryResult>> = vec![None; jobs.len()];
+        let mut remaining = jobs.len();
+        let mut queue: VecDeque<(usize, u32)> = (0..jobs.len()).map(|i| (i, 0)).collect();
+        let mut in_flight = FuturesUnordered::new();
+        let mut slots = self.pool.subscribe();
+
+        while remaining > 0 {
+            slots.borrow_and_update();
+            while let Some(&(idx, attempt)) = queue.front() {
+                let Some(lease) = self.pool.try_acquire() else { break };
+                queue.pop_front();
+                in_flight.push(
+                    self.attempt(
+                        lease,
+                        run_id,
+                        task_spec_json.clone(),
+                        &jobs[idx],
+                        wire[idx].clone(),
+                        attempt,
+                    )
+                    .map_idx(idx, attempt),
+                );
+            }
+            tokio::select! {
+                Some((idx, attempt, outcome)) = in_flight.next(), if !in_flight.is_empty() => {
+                    let job = &jobs[idx];
+                    match outcome {
+                        Outcome::Done(result) => {
+                            if results[idx].is_some() || result.iteration != job.iteration || result.condition != job.condition {
+                                self.metrics.results_dropped.inc();
+                                tracing::debug!(condition = job.condition, attempt, "duplicate or misrouted result dropped");
+                            } else {
+                                results[idx] = Some(*result);
+                                remaining -= 1;
+                            }
+                        }
+                        Outcome::Retry(message) => {
+                            if results[idx].is_some() {
+                                continue;
+                            }
+                            if attempt + 1 >= self.max_attempts {
+                                self.metrics.jobs_failed.inc();
+                                return Err(CoordinatorError::JobFailed {
+                                    iteration: job.iteration,
+                                    condition: job.condition,
+                                    message: format!("gave up after {} attempts; last: {message}", attempt + 1),
+                                });
+                            }
+                            tracing::warn!(condition = job.condition, attempt, %message, "job attempt failed; re-dispatching");
+                            self.metrics.jobs_retried.inc();
+                            queue.push_back((idx, attempt + 1));
+                        }
+                        Outcome::Fatal(message) => {
+                            self.metrics.jobs_failed.inc();
+                            return Err(CoordinatorError::JobFailed { iteration: job.iteration, condition: job.condition, message });
+                        }
+                    }
+                }
+                changed = slots.changed(), if !queue.is_empty() => {
+                    if changed.is_err() {
+                        return Err(CoordinatorError::ShuttingDown);
+                    }
+                }
+                _ = cancel.wait_for(|c| *c) => return Err(CoordinatorError::Cancelled),
+            }
+        }
+        Ok(results.into_iter().flatten().collect())
+    }
+
+    /// One attempt of one job on the leased worker.
+    fn attempt(
+        &self,
+        lease: Lease,
+        run_id: &str,
+        task_spec_json: Arc<String>,
+        job: &TrajectoryJob,
+        wire: Arc<pb::TrajectoryJob>,
+        attempt: u32,
+    ) -> impl std::future::Future<Output = Outcome> + use<> {
+        let span = tracing::info_span!(
+            "dispatch",
+            otel.kind = "client",
+            run = run_id,
+            iteration = job.iteration,
+            condition = job.condition,
+            attempt,
+            worker = %lease.worker_id,
+        );
+        let key = pb::JobKey {
+            run_id: run_id.to_string(),
+            iteration: job.iteration,
+            condition: u32::try_from(job.condition).unwrap_or(u32::MAX),
+            attempt,
+        };
+        let metrics = self.metrics.clone();
+        let timeout = self.job_timeout;
+        async move {
+            metrics.jobs_dispatched.inc();
+            let started = Instant::now();
+            let mut request = tonic::Request::new(pb::OptimizeTrajectoryRequest {
+                key: Some(key),
+                task_spec_json: task_spec_json.as_ref().clone(),
+                job: Some(wire.as_ref().clone()),
+            });
+            request.set_timeout(timeout);
+            let mut client = lease.client.clone();
+            // The gRPC deadline travels to the worker; the local timeout also covers a worker
+            // that never answers at all.
+            let answer = tokio::time::timeout(
+                timeout + Duration::from_secs(1),
+                client.optimize_trajectory(request),
+            )
+            .await;
+            match answer {
+                Err(_) => {
+                    Outcome::Retry(format!("no answer from {} within {timeout:?}", lease.worker_id))
+                }
+                Ok(Ok(response)) => {
+                    let response = response.into_inner();
+                    match response.result {
+                        Some(r) => {
+                            match TrajectoryResult::try_from(r).map_err(|e| e.within("result")) {
+                                Ok(result) => {
+                                    metrics.job_duration.observe(started.elapsed().as_secs_f64());
+                                    Outcome::Done(Box::new(result))
+                                }
+                                Err(e) => Outcome::Retry(format!(
+                                    "malformed result from {}: {e}",
+                                    lease.worker_id
+                                )),
+                            }
+                        }
+                        None => Outcome::Retry(format!("empty result from {}", lease.worker_id)),
+                    }
+                }
+                Ok(Err(status)) => {
+                    let code = status.code();
+                    let message =
+                        format!("{} ({code:?}) from {}", status.message(), lease.worker_id);
+                    if is_application_error(code) {
+                        Outcome::Fatal(message)
+                    } else {
+                        match code {
+                            Code::Unavailable if status.message().contains("draining") => {
+                                lease.mark_not_accepting()
+                            }
+                            Code::DeadlineExceeded | Code::ResourceExhausted => {}
+                            // A reset connection, a refused connect, an unauthenticated worker:
+                            // drop it until it registers again.
+                            _ => lease.mark_lost(),
+                        }
+                        Outcome::Retry(message)
+                    }
+                }
+            }
+        }
+        .instrument(span)
+    }
+}
+
+/// Tags an attempt's outcome with its job index and attempt number.
+trait MapIdx: std::future::Future<Output = Outcome> + Sized {
+    fn map_idx(
+        self,
+        idx: usize,
+        attempt: u32,
+    ) -> impl std::future::Future<Output = (usize, u32, Outcome)> {
+        async move { (idx, attempt, self.await) }
+    }
+}
+
+impl<F: std::future::Future<Output = Outcome>> MapIdx for F {}

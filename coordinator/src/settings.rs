@@ -1,0 +1,47 @@
+//! The coordinator's settings.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use cgps_proto::serving::ServerTlsFiles;
+
+/// How the coordinator runs; the defaults are those of `cgps coordinator`.
+#[derive(Debug, Clone)]
+pub struct CoordinatorSettings {
+    /// Where checkpoints live: `<data_dir>/runs/<run_id>/checkpoint.json` (default `./cgps-data`).
+    pub data_dir: PathBuf,
+    /// The bearer token required on client and worker calls, and sent to workers.
+    pub token: Option<String>,
+    /// TLS for the gRPC port.
+    pub tls: Option<ServerTlsFiles>,
+    /// The CA to trust for `https://` worker URLs.
+    pub worker_tls_ca: Option<PathBuf>,
+    /// The deadline of one job attempt (default 600 s); past it the job is re-dispatched.
+    pub job_timeout: Duration,
+    /// A worker that has not heartbeated for this long is dropped (default 10 s).
+    pub heartbeat_timeout: Duration,
+    /// Attempts per job before the run fails (default 8).
+    pub max_attempts: u32,
+}
+
+impl Default for CoordinatorSettings {
+    fn default() -> Self {
+        Self {
+            data_dir: PathBuf::from("./cgps-data"),
+            token: None,
+            tls: None,
+            worker_tls_ca: None,
+            job_timeout: Duration::from_secs(600),
+            heartbeat_timeout: Duration::from_secs(10),
+            max_attempts: 8,
+        }
+    }
+}
+
+impl CoordinatorSettings {
+    /// The interval workers are asked to heartbeat at: a quarter of the timeout, so three
+    /// heartbeats can be lost before a worker is dropped.
+    pub fn heartbeat_interval(&self) -> Duration {
+        (self.heartbeat_timeout / 4).max(Duration::from_millis(50))
+    }
+}

@@ -1,0 +1,215 @@
+//! `WorkerPool`: the registered workers, their job slots and their liveness.
+//!
+//! Workers push nothing: they register and heartbeat, and the coordinator calls them. A
+//! worker is leased one slot per job (never more than its `max_jobs`); a lost worker (a failed
+//! call, a missed heartbeat) is dropped and comes back by registering again.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use cgps_proto::client::{self, AuthChannel, ClientOptions};
+use cgps_proto::pb::worker_client::WorkerClient;
+use tokio::sync::watch;
+
+use crate::metrics::Metrics;
+
+struct Entry {
+    url: String,
+    client: WorkerClient<AuthChannel>,
+    max_jobs: usize,
+    running: usize,
+    accepting: bool,
+    last_seen: Instant,
+    generation: u64,
+}
+
+/// The registered workers.
+pub struct WorkerPool {
+    // A std mutex: it guards a small map and is never held across an await.
+    workers: Mutex<HashMap<String, Entry>>,
+    next_generation: Mutex<u64>,
+    changed: watch::Sender<u64>,
+    options: ClientOptions,
+    metrics: Arc<Metrics>,
+}
+
+/// One job slot on one worker; dropping it frees the slot.
+pub struct Lease {
+    pool: Arc<WorkerPool>,
+    /// The worker's id.
+    pub worker_id: String,
+    generation: u64,
+    /// A client to the worker.
+    pub client: WorkerClient<AuthChannel>,
+}
+
+impl Drop for Lease {
+    fn drop(&mut self) {
+        self.pool.release(&self.worker_id, self.generation);
+    }
+}
+
+impl Lease {
+    /// Drops the worker from the pool (its call failed at the transport level); it is back
+    /// once it registers again.
+    pub fn mark_lost(&self) {
+        self.pool.remove(&self.worker_id, self.generation);
+    }
+
+    /// Stops sending this worker new jobs until its next heartbeat says otherwise.
+    pub fn mark_not_accepting(&self) {
+        if let Some(e) = self.pool.lock().get_mut(&self.worker_id) {
+            if e.generation == self.generation {
+                e.accepting = false;
+            }
+        }
+        self.pool.bump();
+    }
+}
+
+impl WorkerPool {
+    /// An empty pool whose clients connect with `options`.
+    pub fn new(options: ClientOptions, metrics: Arc<Metrics>) -> Arc<Self> {
+        let (changed, _) = watch::channel(0);
+        Arc::new(Self {
+            workers: Mutex::new(HashMap::new()),
+            next_generation: Mutex::new(0),
+            changed,
+            options,
+            metrics,
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, HashMap<String, Entry>> {
+        // A poisoned map only means a panic elsewhere while it was held; its data is still a
+        // consistent map.
+        self.workers.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn bump(&self) {
+        self.changed.send_modify(|v| *v = v.wrapping_add(1));
+        self.metrics.workers_alive.set(self.lock().len() as i64);
+    }
+
+    /// A receiver that changes whenever a slot may have become free.
+    pub fn subscribe(&self) -> watch::Receiver<u64> {
+        self.changed.subscribe()
+    }
+
+    /// Adds (or replaces) a worker. Fails on an unusable URL.
+    pub fn register(&self, worker_id: &str, url: &str, max_jobs: usize) -> Result<(), String> {
+        let client = client::worker(client::lazy_channel(url, &self.options)?);
+        let generation = {
+            let mut g = self.next_generation.lock().unwrap_or_else(|p| p.into_inner());
+            *g += 1;
+            *g
+        };
+        let entry = Entry {
+            url: url.to_string(),
+            client,
+            max_jobs: max_jobs.max(1),
+            running: 0,
+            accepting: true,
+            last_seen: Instant::now(),
+            generation,
+        };
+        self.lock().insert(worker_id.to_string(), entry);
+        tracing::info!(worker = worker_id, url, max_jobs, "worker registered");
+        self.bump();
+        Ok(())
+    }
+
+    /// Records a heartbeat; `false` when the worker is unknown (it must register again).
+    pub fn heartbeat(&self, worker_id: &str, accepting: bool) -> bool {
+        let known = match self.lock().get_mut(worker_id) {
+            Some(e) => {
+                e.last_seen = Instant::now();
+                e.accepting = accepting;
+                true
+            }
+            None => false,
+        };
+        if known {
+            self.bump();
+        }
+        known
+    }
+
+    /// Drops workers that have not heartbeated within `timeout`; returns their ids.
+    pub fn reap(&self, timeout: Duration) -> Vec<String> {
+        let now = Instant::now();
+        let gone: Vec<String> = {
+            let mut w = self.lock();
+            let gone: Vec<String> = w
+                .iter()
+                .filter(|(_, e)| now.duration_since(e.last_seen) > timeout)
+                .map(|(id, _)| id.clone())
+                .collect();
+            for id in &gone {
+                w.remove(id);
+            }
+            gone
+        };
+        if !gone.is_empty() {
+            tracing::warn!(workers = ?gone, "workers missed their heartbeats; dropped");
+            self.bump();
+        }
+        gone
+    }
+
+    /// Registered workers.
+    pub fn alive(&self) -> usize {
+        self.lock().len()
+    }
+
+    /// The URLs of the registered workers, by id.
+    pub fn urls(&self) -> Vec<(String, String)> {
+        let mut v: Vec<_> = self.lock().iter().map(|(id, e)| (id.clone(), e.url.clone())).collect();
+        v.sort();
+        v
+    }
+
+    /// A free slot on the least loaded accepting worker, if any.
+    pub fn try_acquire(self: &Arc<Self>) -> Option<Lease> {
+        let mut w = self.lock();
+        let (id, e) = w
+            .iter_mut()
+            .filter(|(_, e)| e.accepting && e.running < e.max_jobs)
+            // Fewest running jobs relative to capacity first; ids break ties so that the
+            // choice does not depend on hash order.
+            .min_by(|(ia, a), (ib, b)| {
+                (a.running * b.max_jobs).cmp(&(b.running * a.max_jobs)).then_with(|| ia.cmp(ib))
+            })?;
+        e.running += 1;
+        Some(Lease {
+            pool: self.clone(),
+            worker_id: id.clone(),
+            generation: e.generation,
+            client: e.client.clone(),
+        })
+    }
+
+    fn release(&self, worker_id: &str, generation: u64) {
+        if let Some(e) = self.lock().get_mut(worker_id) {
+            if e.generation == generation {
+                e.running = e.running.saturating_sub(1);
+            }
+        }
+        self.bump();
+    }
+
+    fn remove(&self, worker_id: &str, generation: u64) {
+        let removed = {
+            let mut w = self.lock();
+            match w.get(worker_id) {
+                Some(e) if e.generation == generation => w.remove(worker_id).is_some(),
+                _ => false,
+            }
+        };
+        if removed {
+            tracing::warn!(worker = worker_id, "worker lost; dropped until it registers again");
+            self.bump();
+        }
+    }
+}

@@ -1,0 +1,129 @@
+//! The whole worker process: gRPC server, membership loop, metrics endpoint and draining.
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use cgps_proto::auth::ServerAuth;
+use cgps_proto::client::{self, ClientOptions};
+use cgps_proto::pb::worker_server::WorkerServer;
+use cgps_proto::{MAX_JOB_MESSAGE_BYTES, serving};
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::Server;
+
+use crate::error::WorkerError;
+use crate::membership;
+use crate::runner::JobRunner;
+use crate::service::{WorkerService, WorkerState};
+
+/// How a worker runs.
+#[derive(Debug, Clone)]
+pub struct WorkerSettings {
+    /// The worker's id (unique per process, e.g. hostname and pid).
+    pub worker_id: String,
+    /// The coordinator's URL, e.g. `http://coordinator:50051`.
+    pub coordinator_url: String,
+    /// The URL the coordinator reaches this worker at.
+    pub advertise_url: String,
+    /// Jobs run at once (default: the number of cores).
+    pub max_jobs: usize,
+    /// The bearer token required on incoming calls and sent on outgoing ones.
+    pub token: Option<String>,
+    /// The CA to trust when the coordinator URL is `https://`.
+    pub tls_ca: Option<PathBuf>,
+    /// How long a draining worker waits for its running jobs before it exits anyway (their
+    /// calls then fail and the coordinator re-dispatches them).
+    pub drain_timeout: Duration,
+}
+
+/// Runs a worker on `listener` (and `/metrics` on `metrics_listener`) until `shutdown`
+/// resolves, then drains: health turns NOT_SERVING, new jobs are refused with UNAVAILABLE (the
+/// coordinator sends them elsewhere), a last heartbeat says the worker accepts no more jobs,
+/// running jobs finish (up to `drain_timeout`), and the function returns.
+pub async fn run_worker(
+    settings: WorkerSettings,
+    listener: TcpListener,
+    metrics_listener: Option<TcpListener>,
+    runner: Arc<dyn JobRunner>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), WorkerError> {
+    let state = Arc::new(WorkerState::new(settings.worker_id.clone(), settings.max_jobs.max(1)));
+    let options = ClientOptions {
+        tls: match &settings.tls_ca {
+            Some(ca) => Some(serving::client_tls(ca)?),
+            None => None,
+        },
+        token: settings.token.clone(),
+    };
+    let channel = client::lazy_channel(&settings.coordinator_url, &options)
+        .map_err(|reason| WorkerError::Setting { name: "--coordinator".into(), reason })?;
+
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let membership = tokio::spawn(membership::maintain(
+        client::registry(channel),
+        settings.advertise_url.clone(),
+        state.clone(),
+        stop_rx.clone(),
+    ));
+
+    let metrics_task = metrics_listener.map(|l| {
+        let state = state.clone();
+        let mut stop = stop_rx.clone();
+        tokio::spawn(serving::serve_metrics(
+            l,
+            Arc::new(move || state.metrics.render()),
+            async move {
+                let _ = stop.wait_for(|s| *s).await;
+            },
+        ))
+    });
+
+    let (health, health_service) = serving::health().await;
+    health.set_serving::<WorkerServer<WorkerService>>().await;
+    let reflection = serving::reflection()
+        .map_err(|e| WorkerError::Setting { name: "reflection".into(), reason: e.to_string() })?;
+    let worker = WorkerServer::new(WorkerService::new(state.clone(), runner))
+        .max_decoding_message_size(MAX_JOB_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_JOB_MESSAGE_BYTES);
+
+    let drain_state = state.clone();
+    let drain_timeout = settings.drain_timeout;
+    let drained = async move {
+        shutdown.await;
+        tracing::info!(
+            running = drain_state.running(),
+            "draining: refusing new jobs, finishing running ones"
+        );
+        drain_state.draining.store(true, Ordering::SeqCst);
+        health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
+        health.set_not_serving::<WorkerServer<WorkerService>>().await;
+        // The membership loop sends a last heartbeat with `accepting = false` and ends.
+        let _ = stop_tx.send(true);
+        let deadline = Instant::now() + drain_timeout;
+        while drain_state.running() > 0 && Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    };
+
+    Server::builder()
+        .tcp_nodelay(true)
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(InterceptedService::new(worker, ServerAuth::new(settings.token.as_deref())))
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), drained)
+        .await?;
+
+    match tokio::time::timeout(Duration::from_secs(5), membership).await {
+        Ok(Ok(Err(e))) => return Err(e),
+        _ => {}
+    }
+    if let Some(t) = metrics_task {
+        t.abort();
+    }
+    Ok(())
+}
