@@ -61,12 +61,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
         let mut policy = initial.clone();
-        let start = Instant::now();
+        let (start, cpu_start) = (Instant::now(), process_cpu_seconds());
         let report = pool.install(|| fit_policy(&mut policy, &data, &params))?;
         let seconds = start.elapsed().as_secs_f64();
+        let cpu = process_cpu_seconds().zip(cpu_start).map(|(b, a)| b - a);
         println!(
             "fit {SAMPLES} samples, {STATE_DIM}->{HIDDEN}->{ACTION_DIM}, threads {threads}: {seconds:.3} s \
-             ({} iterations, {} evaluations, {:.2} ms/evaluation, loss {:.6} -> {:.6}, {})",
+             (cpu {}, {} iterations, {} evaluations, {:.2} ms/evaluation, loss {:.6} -> {:.6}, {})",
+            cpu.map(|c| format!("{c:.2} s")).unwrap_or_else(|| "n/a".into()),
             report.iterations,
             report.evaluations,
             1e3 * seconds / report.evaluations as f64,
@@ -83,4 +85,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         results[0].0 / results[1].0
     );
     Ok(())
+}
+
+/// User + system CPU time of this process (Linux `/proc/self/stat`, clock ticks of 10 ms), so
+/// that a wall time inflated by other load on the machine can be recognized as such.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesized command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }

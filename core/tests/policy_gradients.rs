@@ -4,7 +4,7 @@
 
 use cgps_core::PolicyLinearization;
 use cgps_core::fit::{FitData, FitGroup, fit_gradient, fit_loss};
-use cgps_core::policy::softplus::{ln_1p_unit, sigmoid, softplus};
+use cgps_core::policy::softplus::{exp_nonpositive, ln_1p_unit, sigmoid, softplus};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
 use nalgebra::{DMatrix, DVector};
@@ -167,4 +167,21 @@ fn series_log1p_matches_libm_to_a_few_ulps_on_the_unit_interval() {
         }
     }
     assert!(worst < 4.5e-16, "worst relative error {worst:e}");
+}
+
+#[test]
+fn series_exp_matches_libm_to_a_few_ulps_for_nonpositive_arguments() {
+    let mut worst = 0.0f64;
+    for i in 0..=200_000 {
+        let x = -(i as f64) * 708.0 / 200_000.0;
+        worst = worst.max((exp_nonpositive(x) / x.exp() - 1.0).abs());
+    }
+    for x in [-1e-300, -1e-12, -0.5 * std::f64::consts::LN_2, -std::f64::consts::LN_2] {
+        worst = worst.max((exp_nonpositive(x) / x.exp() - 1.0).abs());
+    }
+    assert!(worst < 4.5e-16, "worst relative error {worst:e}");
+    assert_eq!(exp_nonpositive(0.0), 1.0);
+    assert_eq!(exp_nonpositive(-709.0), 0.0);
+    assert_eq!(exp_nonpositive(f64::NEG_INFINITY), 0.0);
+    assert!(exp_nonpositive(f64::NAN).is_nan());
 }

@@ -58,8 +58,8 @@ impl BatchPass {
             let s = &mut self.slope[l].as_mut_slice()[..w * cols];
             let b = layer.bias.as_slice();
             for (a_col, s_col) in a.chunks_exact_mut(w).zip(s.chunks_exact_mut(w)) {
-                for i in 0..w {
-                    (a_col[i], s_col[i]) = softplus_and_slope(a_col[i] + b[i]);
+                for ((a, s), b) in a_col.iter_mut().zip(s_col.iter_mut()).zip(b) {
+                    (*a, *s) = softplus_and_slope(*a + b);
                 }
             }
         }
