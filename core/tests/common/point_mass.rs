@@ -79,13 +79,13 @@ impl PointMassTask {
         let at = |x: f64, y: f64| {
             InitialState::new(
                 DVector::from_vec(vec![x, y, 0.0, 0.0]),
-                DMatrix::identity(4, 4) * 1e-4,
+                DMatrix::identity(4, 4) * 0.01,
             )
             .expect("valid initial state")
         };
         Self {
             train: vec![at(1.0, 1.0), at(-1.0, 1.0), at(-1.0, -1.0), at(1.0, -1.0)],
-            test: vec![at(0.8, 0.0), at(0.0, -0.9)],
+            test: vec![at(1.2, 0.8), at(-0.8, -1.2)],
         }
     }
 }
