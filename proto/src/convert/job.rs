@@ -2,6 +2,7 @@
 
 use cgps_core::cgps::baselines::Rollout;
 use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
+use cgps_core::trajopt::{LagrangianParts, TrajOptReport, TrajOptTimings};
 
 use super::packing::{dim, pack_vectors, unpack_vectors, wire};
 use super::trajectory::{MAX_DIM, pack_samples, unpack_samples};
@@ -127,7 +128,7 @@ impl From<&TrajectoryResult> for pb::TrajectoryResult {
             q: Some((&r.q).into()),
             samples: Some(pack_samples(&r.samples)),
             nominal_cost: r.nominal_cost,
-            report_json: r.report.as_ref().map(to_json).unwrap_or_default(),
+            report: r.report.as_ref().map(Into::into),
             timings: Some(r.timings.into()),
             rollouts: r.rollouts.iter().map(Into::into).collect(),
         }
@@ -147,11 +148,7 @@ impl TryFrom<pb::TrajectoryResult> for TrajectoryResult {
             samples: unpack_samples(required("samples", p.samples)?)
                 .map_err(|e| e.within("samples"))?,
             nominal_cost: p.nominal_cost,
-            report: if p.report_json.is_empty() {
-                None
-            } else {
-                Some(json_field("report_json", &p.report_json)?)
-            },
+            report: p.report.map(Into::into),
             timings: p.timings.unwrap_or_default().into(),
             rollouts: p
                 .rollouts
@@ -190,5 +187,78 @@ impl TryFrom<pb::Rollout> for Rollout {
             actions: unpack_vectors("actions", &p.actions, t, m)?,
             cost: p.cost,
         })
+    }
+}
+
+impl From<&LagrangianParts> for pb::LagrangianParts {
+    fn from(l: &LagrangianParts) -> Self {
+        Self {
+            expected_cost: l.expected_cost,
+            entropy_term: l.entropy_term,
+            kl: l.kl.clone(),
+            policy_term: l.policy_term,
+            total: l.total,
+        }
+    }
+}
+
+impl From<pb::LagrangianParts> for LagrangianParts {
+    fn from(l: pb::LagrangianParts) -> Self {
+        Self {
+            expected_cost: l.expected_cost,
+            entropy_term: l.entropy_term,
+            kl: l.kl,
+            policy_term: l.policy_term,
+            total: l.total,
+        }
+    }
+}
+
+impl From<&TrajOptReport> for pb::TrajOptReport {
+    fn from(r: &TrajOptReport) -> Self {
+        Self {
+            lagrangian_before: Some((&r.lagrangian_before).into()),
+            lagrangian_after: Some((&r.lagrangian_after).into()),
+            alpha: r.alpha,
+            line_search_trials: wire(r.line_search_trials),
+            merit_before: r.merit_before,
+            merit_after: r.merit_after,
+            mean_pass_mu: r.mean_pass_mu,
+            covariance_outer_iterations: wire(r.covariance_outer_iterations),
+            covariance_max_inner_iterations: wire(r.covariance_max_inner_iterations),
+            covariance_last_change: r.covariance_last_change,
+            timings: Some(pb::TrajOptTimings {
+                linearization: r.timings.linearization,
+                mean_pass: r.timings.mean_pass,
+                line_search: r.timings.line_search,
+                covariance_pass: r.timings.covariance_pass,
+            }),
+        }
+    }
+}
+
+/// The report is informational (nothing downstream computes with it), so missing parts
+/// decode as zeros rather than failing a result.
+impl From<pb::TrajOptReport> for TrajOptReport {
+    fn from(r: pb::TrajOptReport) -> Self {
+        let t = r.timings.unwrap_or_default();
+        Self {
+            lagrangian_before: r.lagrangian_before.unwrap_or_default().into(),
+            lagrangian_after: r.lagrangian_after.unwrap_or_default().into(),
+            alpha: r.alpha,
+            line_search_trials: r.line_search_trials as usize,
+            merit_before: r.merit_before,
+            merit_after: r.merit_after,
+            mean_pass_mu: r.mean_pass_mu,
+            covariance_outer_iterations: r.covariance_outer_iterations as usize,
+            covariance_max_inner_iterations: r.covariance_max_inner_iterations as usize,
+            covariance_last_change: r.covariance_last_change,
+            timings: TrajOptTimings {
+                linearization: t.linearization,
+                mean_pass: t.mean_pass,
+                line_search: t.line_search,
+                covariance_pass: t.covariance_pass,
+            },
+        }
     }
 }

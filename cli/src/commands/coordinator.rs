@@ -1,0 +1,86 @@
+//! `cgps coordinator`: the coordinator service.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use cgps_coordinator::{CoordinatorSettings, run_coordinator};
+use cgps_proto::serving::{self, ServerTlsFiles};
+
+use crate::connect::token;
+use crate::telemetry::{self, LogFormat};
+
+/// Run the coordinator: it owns every run (θ, λ, q_i), dispatches trajectory jobs to the
+/// registered workers, checkpoints after every iteration and resumes unfinished runs on start.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// gRPC address (client API, worker registry, health, reflection).
+    #[arg(long, default_value = "0.0.0.0:50051")]
+    pub listen: SocketAddr,
+    /// Prometheus `/metrics` address.
+    #[arg(long, default_value = "0.0.0.0:9100")]
+    pub metrics_listen: SocketAddr,
+    /// Where checkpoints live.
+    #[arg(long, env = "CGPS_DATA_DIR", default_value = "./cgps-data")]
+    pub data_dir: PathBuf,
+    /// A file holding the bearer token clients and workers must send (else CGPS_AUTH_TOKEN).
+    #[arg(long)]
+    pub auth_token_file: Option<PathBuf>,
+    /// PEM certificate for TLS on the gRPC port.
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key for TLS.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// PEM CA that client certificates must chain to (mutual TLS).
+    #[arg(long, requires = "tls_cert")]
+    pub tls_client_ca: Option<PathBuf>,
+    /// PEM CA to trust for https:// worker URLs.
+    #[arg(long)]
+    pub worker_tls_ca: Option<PathBuf>,
+    /// Log line format.
+    #[arg(long, env = "CGPS_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+    /// Deadline of one job attempt, seconds; past it the job goes to another worker.
+    #[arg(long, default_value_t = 600.0)]
+    pub job_timeout: f64,
+    /// A worker silent for this many seconds is dropped.
+    #[arg(long, default_value_t = 10.0)]
+    pub heartbeat_timeout: f64,
+}
+
+fn seconds(flag: &str, v: f64) -> anyhow::Result<Duration> {
+    anyhow::ensure!(
+        v.is_finite() && v > 0.0,
+        "{flag} must be a positive number of seconds, got {v}"
+    );
+    Ok(Duration::from_secs_f64(v))
+}
+
+/// Runs the coordinator until SIGTERM.
+pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let telemetry = telemetry::init(args.log_format, "cgps-coordinator", "info")?;
+    let settings = CoordinatorSettings {
+        data_dir: args.data_dir,
+        token: token(&args.auth_token_file)?,
+        tls: match (args.tls_cert, args.tls_key) {
+            (Some(cert), Some(key)) => {
+                Some(ServerTlsFiles { cert, key, client_ca: args.tls_client_ca })
+            }
+            _ => None,
+        },
+        worker_tls_ca: args.worker_tls_ca,
+        job_timeout: seconds("--job-timeout", args.job_timeout)?,
+        heartbeat_timeout: seconds("--heartbeat-timeout", args.heartbeat_timeout)?,
+        ..CoordinatorSettings::default()
+    };
+    let listener = serving::bind(args.listen).await?;
+    let metrics = serving::bind(args.metrics_listen).await?;
+    tracing::info!(grpc = %listener.local_addr()?, metrics = %metrics.local_addr()?, "coordinator listening");
+    let result =
+        run_coordinator(settings, listener, Some(metrics), crate::shutdown::signal()).await;
+    telemetry.shutdown().await;
+    result?;
+    Ok(ExitCode::SUCCESS)
+}

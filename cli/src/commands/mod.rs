@@ -1,0 +1,13 @@
+//! One subcommand per file.
+
+pub mod cancel;
+pub mod coordinator;
+pub mod eval;
+pub mod export;
+pub mod health;
+pub mod render;
+pub mod runs;
+pub mod submit;
+pub mod train;
+pub mod watch;
+pub mod worker;

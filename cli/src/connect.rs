@@ -1,0 +1,62 @@
+//! Connecting to a coordinator from the command line.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use cgps_proto::client::{self, AuthChannel, ClientOptions};
+use cgps_proto::pb::coordinator_client::CoordinatorClient;
+use cgps_proto::serving;
+
+/// Where the coordinator is and how to authenticate.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CoordinatorArgs {
+    /// The coordinator's gRPC URL.
+    #[arg(long, env = "CGPS_COORDINATOR", default_value = "http://127.0.0.1:50051")]
+    pub coordinator: String,
+    /// A file holding the bearer token (else CGPS_AUTH_TOKEN, else no token).
+    #[arg(long)]
+    pub auth_token_file: Option<PathBuf>,
+    /// The PEM CA to trust for an https:// coordinator URL.
+    #[arg(long)]
+    pub tls_ca: Option<PathBuf>,
+}
+
+/// The token from `--auth-token-file`, else `CGPS_AUTH_TOKEN`, else none. Surrounding
+/// whitespace (a trailing newline) is not part of the token.
+pub fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
+    if let Some(path) = file {
+        let t = std::fs::read_to_string(path)
+            .with_context(|| format!("reading the token file {}", path.display()))?;
+        return Ok(Some(t.trim().to_string()));
+    }
+    Ok(std::env::var("CGPS_AUTH_TOKEN")
+        .ok()
+        .map(|t| t.trim().to_string())
+        .filter(|t| !t.is_empty()))
+}
+
+impl CoordinatorArgs {
+    /// A client to the coordinator (connects on first use).
+    pub fn client(&self) -> anyhow::Result<CoordinatorClient<AuthChannel>> {
+        let options = ClientOptions {
+            tls: match &self.tls_ca {
+                Some(ca) => Some(serving::client_tls(ca)?),
+                None => None,
+            },
+            token: token(&self.auth_token_file)?,
+        };
+        let channel =
+            client::lazy_channel(&self.coordinator, &options).map_err(anyhow::Error::msg)?;
+        Ok(client::coordinator(channel))
+    }
+}
+
+/// A gRPC status as a one-line error, with its field violations.
+pub fn status_error(what: &str, s: tonic::Status) -> anyhow::Error {
+    let violations = cgps_proto::status::field_violations(&s);
+    let mut msg = format!("{what}: {:?}: {}", s.code(), s.message());
+    for (field, description) in violations {
+        msg.push_str(&format!("\n  field {field}: {description}"));
+    }
+    anyhow::anyhow!(msg)
+}
