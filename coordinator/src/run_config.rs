@@ -55,7 +55,12 @@ impl RunConfig {
 
     /// Checks the task and the algorithm's parameters.
     pub fn validate(&self) -> Result<(), FieldError> {
-        self.task.validate().map_err(|e| FieldError::new("config.task", e.to_string()))?;
+        self.task.validate().map_err(|e| match &e {
+            cgps_sim::SimError::InvalidParameter { name, .. } => {
+                FieldError::new(format!("config.task.{name}"), e.to_string())
+            }
+            _ => FieldError::new("config.task", e.to_string()),
+        })?;
         self.cgps.validate().map_err(|e| FieldError::from_core("config.cgps", &e))?;
         Ok(())
     }

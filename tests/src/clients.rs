@@ -1,0 +1,119 @@
+//! gRPC clients and event streams for the tests.
+
+use std::time::{Duration, Instant};
+
+use cgps_proto::client::{self, AuthChannel, ClientOptions};
+use cgps_proto::pb::{self, coordinator_client::CoordinatorClient};
+use tokio_stream::StreamExt;
+
+use crate::prometheus;
+
+/// A Coordinator client to `url`, sending `token` if any.
+pub fn coordinator(url: &str, token: Option<&str>) -> CoordinatorClient<AuthChannel> {
+    let options = ClientOptions { tls: None, token: token.map(str::to_string) };
+    client::coordinator(client::lazy_channel(url, &options).expect("valid URL"))
+}
+
+/// Submits `config_toml` as `run_id`; panics with the status on refusal.
+pub async fn submit(
+    c: &mut CoordinatorClient<AuthChannel>,
+    run_id: &str,
+    config_toml: &str,
+) -> pb::Run {
+    let req = pb::SubmitRunRequest { run_id: run_id.into(), config_toml: config_toml.into() };
+    match c.submit_run(req).await {
+        Ok(r) => r.into_inner().run.expect("a run"),
+        Err(s) => panic!("submit {run_id} refused: {s:?}"),
+    }
+}
+
+/// Every event of a run from `from`, until the stream ends (the run ended) or `timeout`.
+pub async fn watch_all(
+    c: &mut CoordinatorClient<AuthChannel>,
+    run_id: &str,
+    from: u64,
+    timeout: Duration,
+) -> Vec<pb::RunEvent> {
+    let stream = c
+        .watch_run(pb::WatchRunRequest { run_id: run_id.into(), from_sequence: from })
+        .await
+        .expect("watch starts")
+        .into_inner();
+    let collect = async move {
+        let mut stream = stream;
+        let mut events = Vec::new();
+        while let Some(e) = stream.next().await {
+            events.push(e.expect("event"));
+        }
+        events
+    };
+    tokio::time::timeout(timeout, collect).await.expect("the run ends in time")
+}
+
+/// The iteration records among `events`.
+pub fn iterations(events: &[pb::RunEvent]) -> Vec<pb::IterationRecord> {
+    events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            Some(pb::run_event::Kind::Iteration(r)) => Some(r.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The state changes among `events`, as (state, message).
+pub fn states(events: &[pb::RunEvent]) -> Vec<(pb::RunState, String)> {
+    events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            Some(pb::run_event::Kind::State(s)) => Some((s.state(), s.message.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Every number of a run's policy (layers, normalization, σ) as bit patterns, for bitwise
+/// comparisons.
+pub async fn policy_bits(c: &mut CoordinatorClient<AuthChannel>, run_id: &str) -> Vec<u64> {
+    let p = c
+        .get_policy(pb::GetPolicyRequest { run_id: run_id.into() })
+        .await
+        .expect("a policy")
+        .into_inner()
+        .policy
+        .expect("policy set");
+    let mut v: Vec<f64> = Vec::new();
+    for l in &p.layers {
+        v.extend(&l.weights);
+        v.extend(&l.bias);
+    }
+    v.extend(&p.input_mean);
+    v.extend(&p.input_std);
+    v.extend(&p.sigma);
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Waits until the coordinator whose `/metrics` is at `metrics` counts `n` live workers.
+pub fn wait_workers(metrics: &str, n: f64, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Ok(text) = prometheus::scrape(metrics) {
+            if prometheus::parse(&text)
+                .map(|m| m.value("cgps_workers_alive", &[]) == Some(n))
+                .unwrap_or(false)
+            {
+                return;
+            }
+        }
+        assert!(Instant::now() < deadline, "{n} workers did not register within {timeout:?}");
+        std::thread::sleep(Duration::from_millis(25));
+    }
+}
+
+/// The run's summary.
+pub async fn get_run(c: &mut CoordinatorClient<AuthChannel>, run_id: &str) -> pb::Run {
+    c.get_run(pb::GetRunRequest { run_id: run_id.into() })
+        .await
+        .expect("the run exists")
+        .into_inner()
+}
