@@ -1,0 +1,102 @@
+//! Coordinator restart: SIGKILL the coordinator after an iteration's checkpoint and start it
+//! again on the same port and data dir. The run resumes after the checkpointed iteration,
+//! GetRun and WatchRun report the truth right after the restart (never a stale RUNNING for a
+//! finished run), the workers re-register on their own, and the final policy is bitwise the
+//! one of an uninterrupted run.
+
+use std::time::Duration;
+
+use cgps_proto::pb;
+use cgps_tests::clients::{
+    self, get_run, iterations, policy_bits, states, submit, wait_workers, watch_all,
+};
+use cgps_tests::config;
+use cgps_tests::procs::{Coordinator, Worker, free_port};
+use tokio_stream::StreamExt;
+
+fn checkpointed_iterations(data: &std::path::Path, run: &str) -> u64 {
+    let text = std::fs::read_to_string(data.join("runs").join(run).join("checkpoint.json"))
+        .expect("checkpoint exists");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("checkpoint is JSON");
+    v["cgps"]["iteration"].as_u64().expect("an iteration counter")
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn restart_after_a_checkpoint_resumes_and_ends_bitwise_equal() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let data = dir.path().join("data");
+    let port = free_port();
+    let mut coordinator = Coordinator::start(dir.path(), &data, port, &[], &[]);
+    let _workers: Vec<Worker> =
+        (0..2).map(|_| Worker::start(dir.path(), &coordinator.url, 1, &[], &[])).collect();
+    wait_workers(&coordinator.metrics, 2.0, Duration::from_secs(20));
+    let mut c = clients::coordinator(&coordinator.url, None);
+    let text = config("swimmer-slow.toml");
+
+    submit(&mut c, "uninterrupted", &text).await;
+    watch_all(&mut c, "uninterrupted", 0, Duration::from_secs(300)).await;
+    let reference = policy_bits(&mut c, "uninterrupted").await;
+
+    // Kill the coordinator as soon as the first iteration's event is out: its checkpoint is
+    // on disk by then (events are published after their checkpoint).
+    submit(&mut c, "restarted", &text).await;
+    let mut stream = c
+        .watch_run(pb::WatchRunRequest { run_id: "restarted".into(), from_sequence: 0 })
+        .await
+        .expect("watch")
+        .into_inner();
+    loop {
+        let e = tokio::time::timeout(Duration::from_secs(120), stream.next())
+            .await
+            .expect("an event")
+            .expect("open")
+            .expect("ok");
+        if matches!(e.kind, Some(pb::run_event::Kind::Iteration(_))) {
+            break;
+        }
+    }
+    coordinator.proc.kill();
+    let k = checkpointed_iterations(&data, "restarted");
+    assert!((1..3).contains(&k), "killed after iteration {k} of 3");
+
+    coordinator = Coordinator::start(dir.path(), &data, port, &[], &[]);
+    let mut c = clients::coordinator(&coordinator.url, None);
+    let after = get_run(&mut c, "restarted").await;
+    assert!(
+        matches!(after.state(), pb::RunState::Running | pb::RunState::Succeeded),
+        "resumed, not failed: {after:?}"
+    );
+    assert!(after.completed_iterations >= k);
+    let done = get_run(&mut c, "uninterrupted").await;
+    assert_eq!(
+        done.state(),
+        pb::RunState::Succeeded,
+        "a finished run stays finished after a restart"
+    );
+    assert_eq!(done.completed_iterations, 3);
+
+    // The workers find the new coordinator by themselves (heartbeat NOT_FOUND → register).
+    wait_workers(&coordinator.metrics, 2.0, Duration::from_secs(30));
+    let events = watch_all(&mut c, "restarted", 0, Duration::from_secs(300)).await;
+    let its: Vec<u64> = iterations(&events).iter().map(|r| r.iteration).collect();
+    assert_eq!(its, vec![0, 1, 2], "every iteration exactly once across the restart");
+    let st = states(&events);
+    let resumed = format!("resumed from the checkpoint after iteration {k}");
+    assert!(st.iter().any(|(s, m)| *s == pb::RunState::Running && *m == resumed), "states: {st:?}");
+    assert_eq!(st.last().map(|s| s.0), Some(pb::RunState::Succeeded));
+    assert_eq!(
+        policy_bits(&mut c, "restarted").await,
+        reference,
+        "final θ bitwise equal to the uninterrupted run"
+    );
+
+    // A restart after the end: GetRun says SUCCEEDED at once, WatchRun replays and ends.
+    coordinator.proc.kill();
+    let coordinator = Coordinator::start(dir.path(), &data, port, &[], &[]);
+    let mut c = clients::coordinator(&coordinator.url, None);
+    let run = get_run(&mut c, "restarted").await;
+    assert_eq!(run.state(), pb::RunState::Succeeded);
+    let replay = watch_all(&mut c, "restarted", 0, Duration::from_secs(10)).await;
+    assert_eq!(replay.len(), events.len(), "the whole history, and the stream ends");
+    assert_eq!(policy_bits(&mut c, "restarted").await, reference);
+}
