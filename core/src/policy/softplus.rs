@@ -50,7 +50,7 @@ const EXP_SERIES: [f64; 14] = [
 #[inline]
 pub fn exp_nonpositive(x: f64) -> f64 {
     const LOG2_E: f64 = std::f64::consts::LOG2_E;
-    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     // Adding 1.5·2^52 rounds to an integer, which then sits in the low mantissa bits.
     const ROUND: f64 = 6_755_399_441_055_744.0;
