@@ -4,7 +4,9 @@
 
 use cgps_core::PolicyLinearization;
 use cgps_core::fit::{FitData, FitGroup, fit_gradient, fit_loss};
-use cgps_core::policy::softplus::{exp_nonpositive, ln_1p_unit, sigmoid, softplus};
+use cgps_core::policy::softplus::{
+    exp_nonpositive, ln_1p_unit, sigmoid, softplus, softplus_and_slope,
+};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
 use nalgebra::{DMatrix, DVector};
@@ -143,6 +145,16 @@ fn softplus_is_stable_at_large_arguments() {
     // Small negative side: log(1 + e^z) ≈ e^z keeps full relative precision.
     let z = -40.0;
     assert!((softplus(z) / z.exp() - 1.0).abs() < 1e-15);
+    // softplus and its slope against the libm formulas, across the range.
+    for i in -4000..=4000 {
+        let z = i as f64 / 100.0;
+        let (a, s) = softplus_and_slope(z);
+        let e = (-z.abs()).exp();
+        let libm_a = z.max(0.0) + e.ln_1p();
+        let libm_s = if z >= 0.0 { 1.0 / (1.0 + e) } else { e / (1.0 + e) };
+        assert!((a / libm_a - 1.0).abs() < 1e-15, "softplus({z}): {a} vs {libm_a}");
+        assert!((s / libm_s - 1.0).abs() < 1e-15, "sigmoid({z}): {s} vs {libm_s}");
+    }
     for z in [-30.0, -3.0, -0.1, 0.2, 4.0, 35.0] {
         let h = 1e-6;
         let fd = (softplus(z + h) - softplus(z - h)) / (2.0 * h);

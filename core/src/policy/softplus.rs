@@ -17,8 +17,12 @@ pub fn sigmoid(z: f64) -> f64 {
 #[inline]
 pub fn softplus_and_slope(z: f64) -> (f64, f64) {
     let e = exp_nonpositive(-z.abs());
-    let a = z.max(0.0) + ln_1p_unit(e);
-    let s = if z >= 0.0 { 1.0 } else { e } / (1.0 + e);
+    // One division serves both 1/(1 + e) (the slope) and 1/(2 + f) (inside log1p).
+    let (f, offset) = log1p_reduce(e);
+    let (one_e, two_f) = (1.0 + e, 2.0 + f);
+    let r = 1.0 / (one_e * two_f);
+    let a = z.max(0.0) + offset + log1p_series(f * (one_e * r));
+    let s = if z >= 0.0 { 1.0 } else { e } * (two_f * r);
     (a, s)
 }
 
@@ -94,14 +98,25 @@ const ATANH_SERIES: [f64; 11] = [
 /// no calls, so the compiler vectorizes the loop over a layer.
 #[inline]
 pub fn ln_1p_unit(e: f64) -> f64 {
+    let (f, offset) = log1p_reduce(e);
+    offset + log1p_series(f / (2.0 + f))
+}
+
+/// The range reduction of [`ln_1p_unit`]: log(1 + e) = offset + log(1 + f), |f| ≤ √2 − 1.
+#[inline]
+fn log1p_reduce(e: f64) -> (f64, f64) {
     let upper = e > std::f64::consts::SQRT_2 - 1.0;
     let f = if upper { (e - 1.0) * 0.5 } else { e };
-    let offset = if upper { std::f64::consts::LN_2 } else { 0.0 };
-    let s = f / (2.0 + f);
+    (f, if upper { std::f64::consts::LN_2 } else { 0.0 })
+}
+
+/// log(1 + f) = 2 atanh(s) for s = f/(2 + f), |s| ≤ 0.172.
+#[inline]
+fn log1p_series(s: f64) -> f64 {
     let u = s * s;
     let mut p = ATANH_SERIES[10];
     for &c in ATANH_SERIES[..10].iter().rev() {
         p = p * u + c;
     }
-    offset + 2.0 * s * p
+    2.0 * s * p
 }
