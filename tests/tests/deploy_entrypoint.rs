@@ -91,7 +91,9 @@ impl Drop for Scratch {
     }
 }
 
-/// A port that was free a moment ago on 127.0.0.1.
+/// A port that was free a moment ago on 127.0.0.1. The deploy files name fixed ports, and a
+/// process started from them cannot report back a port it chose itself, so each fixed port is
+/// replaced by one picked here (the window in which another process could take it is tiny).
 fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
@@ -736,10 +738,11 @@ fn compose_stack_commands_run_a_job_end_to_end() {
     let mut argv = lo.rewrite_all(&submit.command);
     argv.retain(|a| a != "--wait");
     let out = run(&argv, &no_token, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        !out.status.success(),
-        "submit without a token was accepted: {}",
-        String::from_utf8_lossy(&out.stdout)
+        !out.status.success() && stderr.contains("Unauthenticated"),
+        "submit without a token was not refused as unauthenticated: {}\n{stderr}",
+        out.status
     );
 }
 
@@ -1011,6 +1014,14 @@ fn kubernetes_manifests_run_a_job_end_to_end() {
     assert!(
         again.contains(flag(&s_argv, "--run-id")),
         "resubmission did not print the run id: {again}"
+    );
+
+    // The checkpoints went where the PersistentVolumeClaim is mounted.
+    let run_dir = lo.scratch.path("data/runs").join(flag(&s_argv, "--run-id"));
+    assert!(
+        run_dir.is_dir(),
+        "no checkpoint directory {} under the data volume",
+        run_dir.display()
     );
 
     assert_metrics_served(lo.coordinator_metrics, "coordinator");
