@@ -18,7 +18,13 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Median time per time step (µs) of linearizing (xs, us) on a pool of `threads`.
-fn lin_us(d: &dyn Dynamics, xs: &[DVector<f64>], us: &[DVector<f64>], method: FdMethod, threads: usize) -> f64 {
+fn lin_us(
+    d: &dyn Dynamics,
+    xs: &[DVector<f64>],
+    us: &[DVector<f64>],
+    method: FdMethod,
+    threads: usize,
+) -> f64 {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
     let n = d.state_dim();
     let fd = FdParams { method, epsilon: if method == FdMethod::Forward { 1e-7 } else { 1e-5 } };
@@ -59,7 +65,9 @@ fn main() {
         let samples = (0..7)
             .map(|_| {
                 let start = Instant::now();
-                std::hint::black_box(d.rollout_persistent(&demo.x[0], &demo.u[..200]).expect("rollout"));
+                std::hint::black_box(
+                    d.rollout_persistent(&demo.x[0], &demo.u[..200]).expect("rollout"),
+                );
                 start.elapsed().as_secs_f64() / 200.0 * 1e6
             })
             .collect();
@@ -71,16 +79,26 @@ fn main() {
     let k = (n + m + 1) as f64;
     println!("walker: Markov step {step:.2} µs, plain rapier step {raw:.2} µs");
     println!("walker forward FD, 1 thread: {fwd1:.1} µs per time step (target <= 600)");
-    println!("  overhead beyond {k} Markov steps: {:+.1}% (target <= 15%)", (fwd1 / (k * step) - 1.0) * 100.0);
+    println!(
+        "  overhead beyond {k} Markov steps: {:+.1}% (target <= 15%)",
+        (fwd1 / (k * step) - 1.0) * 100.0
+    );
     println!("  overhead beyond {k} plain rapier steps: {:+.1}%", (fwd1 / (k * raw) - 1.0) * 100.0);
     println!("walker central FD, 1 thread: {cen1:.1} µs per time step");
-    println!("walker forward FD, 2 threads: {fwd2:.1} µs per time step, speed-up {:.2}x (target >= 1.8)", fwd1 / fwd2);
+    println!(
+        "walker forward FD, 2 threads: {fwd2:.1} µs per time step, speed-up {:.2}x (target >= 1.8)",
+        fwd1 / fwd2
+    );
 
     let swimmer = TaskSpec::swimmer_default().build().expect("swimmer");
     let s = swimmer.dynamics(Split::Train, 0).expect("dynamics");
-    let us: Vec<DVector<f64>> = (0..201).map(|t| DVector::from_fn(2, |k, _| 3.0 * ((t as f64) * 0.3 - k as f64).sin())).collect();
+    let us: Vec<DVector<f64>> = (0..201)
+        .map(|t| DVector::from_fn(2, |k, _| 3.0 * ((t as f64) * 0.3 - k as f64).sin()))
+        .collect();
     let xs = s.rollout(&DVector::zeros(10), &us[..200]).expect("rollout");
     let sw = lin_us(s, &xs, &us[..201], FdMethod::Forward, 1);
     let swc = lin_us(s, &xs, &us[..201], FdMethod::Central, 1);
-    println!("swimmer forward FD, 1 thread: {sw:.1} µs per time step (target <= 150); central {swc:.1} µs");
+    println!(
+        "swimmer forward FD, 1 thread: {sw:.1} µs per time step (target <= 150); central {swc:.1} µs"
+    );
 }

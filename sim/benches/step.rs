@@ -34,7 +34,10 @@ fn report(name: &str, d: &RobotDynamics, xs: &[DVector<f64>], us: &[DVector<f64>
     let raw = time_us(9, 1, |_| {
         black_box(d.rollout_persistent(&xs[0], &us[..t]).expect("rollout"));
     }) / t as f64;
-    println!("{name:<8} Markov step {markov:7.2} µs | plain rapier step {raw:7.2} µs | ratio {:.2}", markov / raw);
+    println!(
+        "{name:<8} Markov step {markov:7.2} µs | plain rapier step {raw:7.2} µs | ratio {:.2}",
+        markov / raw
+    );
 }
 
 fn main() {
@@ -44,7 +47,9 @@ fn main() {
 
     let swimmer = TaskSpec::swimmer_default().build().expect("swimmer");
     let d = swimmer.dynamics(Split::Train, 0).expect("dynamics");
-    let us: Vec<DVector<f64>> = (0..500).map(|t| DVector::from_fn(2, |k, _| 3.0 * ((t as f64) * 0.3 - k as f64).sin())).collect();
+    let us: Vec<DVector<f64>> = (0..500)
+        .map(|t| DVector::from_fn(2, |k, _| 3.0 * ((t as f64) * 0.3 - k as f64).sin()))
+        .collect();
     let xs = d.rollout(&DVector::zeros(10), &us).expect("rollout");
     report("swimmer", d, &xs, &us);
 }

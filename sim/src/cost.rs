@@ -42,9 +42,11 @@ impl Default for CostParams {
 }
 
 impl CostParams {
-    /// Swimmer: w_u = 2e-4, w_v = 1, v_x* = 1 m/s, no height or angle terms (it floats).
+    /// Swimmer: w_u = 2e-4, w_v = 1, v_x* = 0.4 m/s (about 40% of a body length per second,
+    /// a brisk cruise the default 3-link swimmer reaches with torques well inside its limits),
+    /// no height or angle terms (it floats).
     pub fn swimmer_default() -> Self {
-        Self { w_u: 2e-4, w_v: 1.0, target_velocity: 1.0, w_h: 0.0, target_height: 0.0, w_a: 0.0 }
+        Self { w_u: 2e-4, w_v: 1.0, target_velocity: 0.4, w_h: 0.0, target_height: 0.0, w_a: 0.0 }
     }
 
     /// Walker: w_u = 1e-4, w_v = 1, v_x* = 1 m/s, w_h = 10, p_y* = 1.15 m (about 8 cm below

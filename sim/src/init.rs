@@ -3,9 +3,11 @@
 //!
 //! - Swimmer: unconstrained iLQG from rest on the task cost finds a swimming gait; its nominal
 //!   trajectory becomes q(τ) through the maximum-entropy (λ = 0) solution. The initial actions
-//!   are a small travelling wave, not zero: a straight chain at rest is a stationary point of
-//!   the cost (torques change its forward velocity only to second order), so iLQG started at
-//!   zero torques never leaves it.
+//!   are a travelling wave of torques, not zero: a straight chain at rest is a stationary point
+//!   of the cost (torques change its forward velocity only to second order), so iLQG started at
+//!   zero torques never leaves it. The wave runs from head to tail, which swims forward, and is
+//!   a cosine: the joints integrate torque against drag, and a sine's nonzero running mean
+//!   would drive them into their limits (where the dynamics are not smooth).
 //! - Walker: a rollout of the SIMBICON controller is a walking demonstration; DDP on the task
 //!   cost plus a tracking term ‖x − x_demo‖² and ‖u − u_demo‖², started from the demo
 //!   actions, turns it into a locally optimal trajectory near the demonstration, and the
@@ -32,7 +34,7 @@ pub struct InitParams {
     pub ilqg: IlqgParams,
     /// Settings of the conversion to q(τ) (finite differences, dynamics noise).
     pub traj_opt: TrajOptParams,
-    /// Swimmer: amplitude of the initial travelling-wave torques, N·m. Default 1.
+    /// Swimmer: amplitude of the initial travelling-wave torques, N·m. Default 3.
     pub wave_amplitude: f64,
     /// Swimmer: period of the initial travelling wave, s. Default 1.
     pub wave_period: f64,
@@ -165,12 +167,13 @@ impl Task {
                 let m = self.model().action_dim();
                 let omega = 2.0 * std::f64::consts::PI / params.wave_period;
                 // Joint k lags joint k − 1 by a quarter period: a wave running from head to tail.
+                // A cosine torque bends each joint as a sine around 0 (no drift to the limits).
                 let u0: Vec<DVector<f64>> = (0..horizon)
                     .map(|t| {
                         let time = t as f64 * self.dt();
                         DVector::from_fn(m, |k, _| {
                             params.wave_amplitude
-                                * (omega * time - k as f64 * std::f64::consts::FRAC_PI_2).sin()
+                                * (omega * time - k as f64 * std::f64::consts::FRAC_PI_2).cos()
                         })
                     })
                     .collect();

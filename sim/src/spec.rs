@@ -69,8 +69,7 @@ pub struct SuccessParams {
     pub min_height: f64,
     /// Walker: |torso angle| must stay below this, rad. Default 0.8 (about 45°).
     pub max_torso_angle: f64,
-    /// The mean forward velocity must reach this fraction of the target. Default 0.8 (the
-    /// swimmer's default spec uses 0.1).
+    /// The mean forward velocity must reach this fraction of the target. Default 0.8.
     pub velocity_fraction: f64,
 }
 
@@ -89,7 +88,7 @@ pub struct TaskSpec {
     /// Time step, s, in (0, 0.1]. Default: swimmer 0.05, walker 0.01.
     #[serde(default)]
     pub dt: Option<f64>,
-    /// Horizon T (time steps), 2..=100000. Default: swimmer 100 (5 s), walker 500 (5 s).
+    /// Horizon T (time steps), 2..=100000. Default: swimmer 200 (10 s), walker 500 (5 s).
     #[serde(default)]
     pub horizon: Option<usize>,
     /// Cost weights and targets. Default: [`CostParams::swimmer_default`] or
@@ -118,10 +117,14 @@ fn one_flat_condition() -> Vec<ConditionSpec> {
 }
 
 impl TaskSpec {
-    /// The 3-link swimmer, one training condition from rest, T = 100 at dt = 0.05 s. Success
-    /// is a mean forward velocity of at least 0.1 m/s (10% of the cost's 1 m/s target, which
-    /// keeps the velocity term dominant; iLQG from rest reaches about 0.15 m/s in 5 s).
+    /// The 3-link swimmer, one training condition from rest, T = 200 at dt = 0.05 s (10 s:
+    /// the gait needs about one 1 s stroke to start, so a longer horizon is what lets the mean
+    /// velocity over the horizon approach the target). Success is a mean forward velocity of at
+    /// least 80% of the cost's 0.4 m/s target. The swimmer's iLQG gets 200 iterations (about
+    /// 94% of the target; 100 iterations give about 91%).
     pub fn swimmer_default() -> Self {
+        let mut init = InitParams::default();
+        init.ilqg.max_iterations = 200;
         Self {
             robot: RobotSpec::Swimmer(SwimmerParams::default()),
             dt: None,
@@ -129,9 +132,9 @@ impl TaskSpec {
             cost: None,
             train: one_flat_condition(),
             test: vec![],
-            success: SuccessParams { velocity_fraction: 0.1, ..SuccessParams::default() },
+            success: SuccessParams::default(),
             demo: SimbiconParams::default(),
-            init: InitParams::default(),
+            init,
         }
     }
 
@@ -140,6 +143,7 @@ impl TaskSpec {
         Self {
             robot: RobotSpec::Walker(WalkerParams::default()),
             success: SuccessParams::default(),
+            init: InitParams::default(),
             ..Self::swimmer_default()
         }
     }
@@ -179,7 +183,7 @@ impl TaskSpec {
     /// The horizon T.
     pub fn horizon(&self) -> usize {
         self.horizon.unwrap_or(match self.robot {
-            RobotSpec::Swimmer(_) => 100,
+            RobotSpec::Swimmer(_) => 200,
             RobotSpec::Walker(_) => 500,
         })
     }

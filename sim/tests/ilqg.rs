@@ -1,5 +1,5 @@
-//! Initialization: iLQG from rest makes the swimmer swim forward, and DDP tracking of the
-//! demonstration gives a walking q(τ).
+//! Initialization: iLQG from rest makes the swimmer swim forward at 80% of its target or
+//! more, and DDP tracking of the demonstration gives a walking q(τ).
 
 use cgps_core::{Dynamics, Problem, Split};
 use cgps_sim::TaskSpec;
@@ -15,17 +15,26 @@ fn ilqg_makes_the_swimmer_swim_forward() {
         sol.iterations, sol.converged, sol.cost
     );
     assert!(sol.cost < 0.8 * first, "iLQG barely improved the cost: {first} -> {}", sol.cost);
+    let target = task.cost(Split::Train, 0).expect("cost").params().target_velocity;
     let report = task.success(Split::Train, 0, &sol.x, &sol.u).expect("report");
+    eprintln!("mean forward velocity {} of target {target}", report.mean_forward_velocity);
     assert!(
-        report.mean_forward_velocity > 0.1,
-        "mean forward velocity {}",
+        report.mean_forward_velocity >= 0.8 * target,
+        "mean forward velocity {} is below 80% of the target {target}",
         report.mean_forward_velocity
     );
-    // The second half moves forward too (a gait, not a single lunge).
+    assert!(report.success, "the iLQG gait fails the task's own success test: {report:?}");
+    // The second half swims at the target too (a gait, not a single lunge).
     let half = sol.x.len() / 2;
     let late = (sol.x[sol.x.len() - 1][0] - sol.x[half][0])
         / ((sol.x.len() - 1 - half) as f64 * task.dt());
-    assert!(late > 0.05, "late forward velocity {late}");
+    assert!(late >= 0.8 * target, "late forward velocity {late} of target {target}");
+    // The gait stays off the torque clamp and the joint limits, where iLQG has no gradient.
+    let p = cgps_sim::SwimmerParams::default();
+    let max_u = sol.u.iter().map(|u| u.amax()).fold(0.0, f64::max);
+    assert!(max_u < p.torque_limit, "torque {max_u} reaches the limit {}", p.torque_limit);
+    let max_q = sol.x.iter().map(|x| x.rows(3, 2).amax()).fold(0.0, f64::max);
+    assert!(max_q < p.joint_limit, "joint angle {max_q} reaches the limit {}", p.joint_limit);
     let q = &init.q;
     assert_eq!(q.horizon(), task.horizon());
     assert_eq!(q.x_hat(), &sol.x[..]);

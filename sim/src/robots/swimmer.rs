@@ -2,10 +2,9 @@
 //!
 //! No gravity, no ground. Each link feels anisotropic viscous drag (large across the link,
 //! small along it), applied as an external force and torque every step; that asymmetry is
-//! what lets an undulating chain swim. The root (link 0) is the head; the chain extends
-//! along +x from it at the zero pose, so swimming "forward" means moving in −x with the head
-//! leading, or +x tail-first: the cost targets the root's x velocity and lets the optimizer
-//! find the gait.
+//! what lets an undulating chain swim. The root (link 0) is the head; the chain trails behind
+//! it along −x at the zero pose, so swimming forward (+x, the cost's direction) is head first,
+//! driven by a bending wave that runs from head to tail (the thrust points against the wave).
 
 use serde::{Deserialize, Serialize};
 
@@ -26,7 +25,9 @@ pub struct SwimmerParams {
     pub link_mass: f64,
     /// Joint angle limits ±, rad. Default 1.7 (about 100°).
     pub joint_limit: f64,
-    /// Torque limit of every joint, N·m. Default 5.
+    /// Torque limit of every joint, N·m. Default 40: above the 28 N·m peak of the optimized
+    /// gait's start, so the clamp (where ∂f/∂u = 0 and iLQG loses its gradient) never binds
+    /// near the optimum; w_u keeps the torques moderate instead.
     pub torque_limit: f64,
     /// Drag coefficient across a link, N·s/m per metre of length. Default 10.
     pub drag_normal: f64,
@@ -46,7 +47,7 @@ impl Default for SwimmerParams {
             link_radius: 0.05,
             link_mass: 1.0,
             joint_limit: 1.7,
-            torque_limit: 5.0,
+            torque_limit: 40.0,
             drag_normal: 10.0,
             drag_tangential: 0.5,
             armature: 0.0,
@@ -106,8 +107,8 @@ impl SwimmerParams {
                 name: format!("joint{}", i - 1),
                 parent: i - 1,
                 child: i,
-                anchor_parent: [half, 0.0],
-                anchor_child: [-half, 0.0],
+                anchor_parent: [-half, 0.0],
+                anchor_child: [half, 0.0],
                 limits: [-self.joint_limit, self.joint_limit],
                 torque_limit: self.torque_limit,
                 armature: self.armature,
