@@ -127,7 +127,7 @@ impl Scheduler {
                         return Err(CoordinatorError::ShuttingDown);
                     }
                 }
-                _ = cancel.wait_for(|c| *c) => return Err(CoordinatorError::Cancelled),
+                _ = cancelled(cancel) => return Err(CoordinatorError::Cancelled),
             }
         }
         Ok(results.into_iter().flatten().collect())
@@ -221,6 +221,13 @@ impl Scheduler {
             }
         }
         .instrument(span)
+    }
+}
+
+/// Resolves when `cancel` turns true; never, when its sender is gone (nobody can cancel).
+async fn cancelled(cancel: &mut watch::Receiver<bool>) {
+    if cancel.wait_for(|c| *c).await.is_err() {
+        std::future::pending::<()>().await;
     }
 }
 

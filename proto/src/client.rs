@@ -7,7 +7,9 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Channel, ClientTlsConfig, Endpoint};
 
 use crate::auth::ClientAuth;
-use crate::limits::{MAX_CLIENT_MESSAGE_BYTES, MAX_JOB_MESSAGE_BYTES};
+use crate::limits::{
+    CONNECTION_WINDOW_BYTES, MAX_CLIENT_MESSAGE_BYTES, MAX_JOB_MESSAGE_BYTES, STREAM_WINDOW_BYTES,
+};
 use crate::pb;
 
 /// A channel whose every request carries the token and `traceparent`.
@@ -29,6 +31,8 @@ pub fn lazy_channel(url: &str, options: &ClientOptions) -> Result<AuthChannel, S
         .map_err(|e| format!("invalid URL {url}: {e}"))?
         .connect_timeout(Duration::from_secs(5))
         .tcp_nodelay(true)
+        .initial_stream_window_size(STREAM_WINDOW_BYTES)
+        .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
         .http2_keep_alive_interval(Duration::from_secs(10))
         .keep_alive_timeout(Duration::from_secs(10))
         .keep_alive_while_idle(true);

@@ -28,18 +28,7 @@ async fn sigkill_of_a_worker_mid_job_is_retried_and_the_policy_is_bitwise_unchan
 
     submit(&mut c, "faulty", &text).await;
     // Kill the victim while it is computing a job of the faulty run.
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let running = prometheus::scrape(&victim.metrics)
-            .ok()
-            .and_then(|t| prometheus::parse(&t).ok())
-            .and_then(|m| m.value("cgps_worker_jobs_running", &[]));
-        if running.is_some_and(|r| r >= 1.0) {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the victim never ran a job");
-        std::thread::sleep(Duration::from_millis(3));
-    }
+    wait_running(&victim.metrics);
     victim.proc.kill();
 
     let events = watch_all(&mut c, "faulty", 0, Duration::from_secs(300)).await;
@@ -66,4 +55,54 @@ async fn sigkill_of_a_worker_mid_job_is_retried_and_the_policy_is_bitwise_unchan
         "final θ bitwise equal to the no-fault run"
     );
     drop(survivor);
+}
+
+/// Waits until the worker whose metrics are at `addr` runs a job.
+fn wait_running(addr: &str) {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let running = prometheus::scrape(addr)
+            .ok()
+            .and_then(|t| prometheus::parse(&t).ok())
+            .and_then(|m| m.value("cgps_worker_jobs_running", &[]));
+        if running.is_some_and(|r| r >= 1.0) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the worker never ran a job");
+        std::thread::sleep(Duration::from_millis(3));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sigterm_drains_a_worker_mid_job_and_the_run_completes_unchanged() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let coordinator =
+        Coordinator::start(dir.path(), &dir.path().join("data"), free_port(), &[], &[]);
+    let _survivor = Worker::start(dir.path(), &coordinator.url, 1, &[], &[]);
+    let mut drained = Worker::start(dir.path(), &coordinator.url, 1, &[], &[]);
+    wait_workers(&coordinator.metrics, 2.0, Duration::from_secs(20));
+    let mut c = clients::coordinator(&coordinator.url, None);
+    let text = config("swimmer-slow.toml");
+
+    submit(&mut c, "reference", &text).await;
+    watch_all(&mut c, "reference", 0, Duration::from_secs(300)).await;
+    let reference = policy_bits(&mut c, "reference").await;
+
+    submit(&mut c, "drained", &text).await;
+    wait_running(&drained.metrics);
+    // The draining worker refuses new jobs, finishes the running one and exits 0.
+    assert_eq!(
+        drained.proc.terminate(Duration::from_secs(60)),
+        Some(0),
+        "{}",
+        drained.proc.log_text()
+    );
+    assert!(drained.proc.log_text().contains("draining"));
+
+    watch_all(&mut c, "drained", 0, Duration::from_secs(300)).await;
+    assert_eq!(get_run(&mut c, "drained").await.state(), pb::RunState::Succeeded);
+    assert_eq!(policy_bits(&mut c, "drained").await, reference);
+    let m = prometheus::parse(&prometheus::scrape(&coordinator.metrics).expect("scrape"))
+        .expect("valid text");
+    assert_eq!(m.value("cgps_jobs_failed_total", &[]), Some(0.0));
 }

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use cgps_proto::auth::ServerAuth;
 use cgps_proto::client::{self, ClientOptions};
+use cgps_proto::limits::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES};
 use cgps_proto::pb::worker_server::WorkerServer;
 use cgps_proto::{MAX_JOB_MESSAGE_BYTES, serving};
 use tokio::net::TcpListener;
@@ -112,6 +113,8 @@ pub async fn run_worker(
 
     Server::builder()
         .tcp_nodelay(true)
+        .initial_stream_window_size(STREAM_WINDOW_BYTES)
+        .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
         .add_service(health_service)
         .add_service(reflection)
         .add_service(InterceptedService::new(worker, ServerAuth::new(settings.token.as_deref())))

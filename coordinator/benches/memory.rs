@@ -1,0 +1,62 @@
+//! The coordinator's peak memory for a walker run with 16 conditions: the run state (16
+//! walker q_i with T = 500, the policy, λ), one iteration's 16 results with their samples,
+//! the policy fit over all samples, and the checkpoint serialization. The jobs run on two
+//! in-process echo workers (so their buffers count too: the figure is an upper bound for the
+//! coordinator alone). The evaluation rollouts need the simulator and are left out.
+//!
+//! `cargo bench -p cgps-coordinator --bench memory`
+
+mod common;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use cgps_core::cgps::{Cgps, CgpsConfig, Evaluation};
+use cgps_core::policy::PolicyConfig;
+use common::{WALKER, peak_rss_mib, scheduler_with_workers, walker_q};
+
+const CONDITIONS: usize = 16;
+
+fn main() {
+    let before = peak_rss_mib();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+    rt.block_on(async {
+        let (scheduler, stop) = scheduler_with_workers(2, Duration::ZERO).await;
+        let (_, n, m) = WALKER;
+        let config = CgpsConfig {
+            iterations: 2,
+            policy: PolicyConfig { hidden: vec![50], ..PolicyConfig::default() },
+            ..CgpsConfig::default()
+        };
+        let samples = config.samples_per_condition;
+        let qs: Vec<_> = (0..CONDITIONS).map(walker_q).collect();
+        let mut cgps = Cgps::new(config, qs, n, m, (1..n).collect()).expect("run state");
+        let spec = Arc::new(String::from("{}"));
+        let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+        let mut checkpoint_bytes = 0;
+        for _ in 0..2 {
+            let jobs = cgps.jobs().expect("jobs");
+            let results = scheduler.run_jobs("bench", &spec, jobs, &mut cancel).await.expect("jobs ran");
+            cgps = tokio::task::spawn_blocking(move || {
+                cgps.apply_results(results).expect("results");
+                cgps.update_policy().expect("fit");
+                cgps.update_duals().expect("duals");
+                let evaluation = Evaluation { train_cost: vec![0.0; CONDITIONS], test_cost: vec![] };
+                cgps.finish_iteration(evaluation).expect("finish");
+                cgps
+            })
+            .await
+            .expect("blocking step");
+            checkpoint_bytes = serde_json::to_vec(&cgps).expect("checkpoint").len();
+        }
+        println!(
+            "walker run, {CONDITIONS} conditions, T = {}, {samples} samples/step: peak RSS {:.0} MiB (process start {:.0} MiB), \
+             checkpoint {:.1} MB",
+            WALKER.0,
+            peak_rss_mib(),
+            before,
+            checkpoint_bytes as f64 / 1e6
+        );
+        let _ = stop.send(true);
+    });
+}
