@@ -98,3 +98,54 @@ async fn swimmer_run_with_two_worker_processes_completes_and_metrics_count_it() 
     }
     assert_eq!(completed, 4.0, "the workers completed every job exactly once");
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn reflection_lists_the_services_and_cancel_stops_a_run() {
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
+
+    let dir = tempfile::tempdir().expect("temp dir");
+    let coordinator =
+        Coordinator::start(dir.path(), &dir.path().join("data"), free_port(), &[], &[]);
+    let _worker = Worker::start(dir.path(), &coordinator.url, 1, &[], &[]);
+    wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
+
+    let channel = tonic::transport::Endpoint::from_shared(coordinator.url.clone())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connect");
+    let mut reflection = ServerReflectionClient::new(channel);
+    let request = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let mut stream = reflection
+        .server_reflection_info(tokio_stream::iter([request]))
+        .await
+        .expect("reflection")
+        .into_inner();
+    let response =
+        tokio_stream::StreamExt::next(&mut stream).await.expect("an answer").expect("ok");
+    let Some(MessageResponse::ListServicesResponse(list)) = response.message_response else {
+        panic!("not a service list")
+    };
+    let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
+    for s in ["cgps.v1.Coordinator", "cgps.v1.WorkerRegistry", "grpc.health.v1.Health"] {
+        assert!(names.iter().any(|n| n == s), "{s} in {names:?}");
+    }
+
+    let mut c = clients::coordinator(&coordinator.url, None);
+    submit(&mut c, "to-cancel", &config("swimmer-slow.toml")).await;
+    let (code, out) = run_cli(&["cancel", "to-cancel", "--coordinator", &coordinator.url]);
+    assert_eq!(code, Some(0), "{out}");
+    let events = watch_all(&mut c, "to-cancel", 0, Duration::from_secs(120)).await;
+    assert_eq!(states(&events).last().map(|s| s.0), Some(pb::RunState::Cancelled));
+    assert_eq!(get_run(&mut c, "to-cancel").await.state(), pb::RunState::Cancelled);
+    // `cgps watch` of a cancelled run replays it and exits 1.
+    let (code, out) = run_cli(&["watch", "to-cancel", "--coordinator", &coordinator.url]);
+    assert_eq!(code, Some(1));
+    assert!(out.contains("cancelled"), "{out}");
+}
