@@ -12,12 +12,15 @@ use cgps_sim::TaskSpec;
 use cgps_sim::demo::demo_rollout;
 use nalgebra::{DMatrix, DVector};
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+/// Repetitions of every measurement.
+const REPS: usize = 15;
+
+/// The minimum over repetitions: the machine is shared, and other jobs only ever add time.
+fn minimum(v: Vec<f64>) -> f64 {
+    v.into_iter().fold(f64::INFINITY, f64::min)
 }
 
-/// Median time per time step (µs) of linearizing (xs, us) on a pool of `threads`.
+/// Minimum time per time step (µs) of linearizing (xs, us) on a pool of `threads`.
 fn lin_us(
     d: &dyn Dynamics,
     xs: &[DVector<f64>],
@@ -29,7 +32,7 @@ fn lin_us(
     let n = d.state_dim();
     let fd = FdParams { method, epsilon: if method == FdMethod::Forward { 1e-7 } else { 1e-5 } };
     let noise = DMatrix::zeros(n, n);
-    let samples = (0..7)
+    let samples = (0..REPS)
         .map(|_| {
             pool.install(|| {
                 let start = Instant::now();
@@ -38,12 +41,12 @@ fn lin_us(
             })
         })
         .collect();
-    median(samples)
+    minimum(samples)
 }
 
-/// Median time (µs) of one Markov step over the trajectory, on one thread.
+/// Minimum time (µs) of one Markov step over the trajectory, on one thread.
 fn step_us(d: &dyn Dynamics, xs: &[DVector<f64>], us: &[DVector<f64>]) -> f64 {
-    let samples = (0..7)
+    let samples = (0..REPS)
         .map(|_| {
             let start = Instant::now();
             for t in 0..xs.len() - 1 {
@@ -52,7 +55,7 @@ fn step_us(d: &dyn Dynamics, xs: &[DVector<f64>], us: &[DVector<f64>]) -> f64 {
             start.elapsed().as_secs_f64() / (xs.len() - 1) as f64 * 1e6
         })
         .collect();
-    median(samples)
+    minimum(samples)
 }
 
 fn main() {
@@ -62,7 +65,7 @@ fn main() {
     let (n, m) = (18, 6);
     let step = step_us(d, &demo.x, &demo.u);
     let raw = {
-        let samples = (0..7)
+        let samples = (0..REPS)
             .map(|_| {
                 let start = Instant::now();
                 std::hint::black_box(
@@ -71,7 +74,7 @@ fn main() {
                 start.elapsed().as_secs_f64() / 200.0 * 1e6
             })
             .collect();
-        median(samples)
+        minimum(samples)
     };
     let fwd1 = lin_us(d, &demo.x, &demo.u, FdMethod::Forward, 1);
     let fwd2 = lin_us(d, &demo.x, &demo.u, FdMethod::Forward, 2);

@@ -31,6 +31,10 @@ const GROUND_GROUP: Group = Group::GROUP_2;
 /// Height the robot is parked at for the template's settling step, m: far above any ground.
 const PARKING_HEIGHT: f64 = 1.0e4;
 
+/// The most generalized coordinates a robot may have: the per-step displacement buffer lives on
+/// the stack (a heap buffer per step showed up in the linearization profile).
+const MAX_DOFS: usize = 32;
+
 /// A robot in a template world, ready to be stepped from any state.
 pub(crate) struct Articulation {
     pub model: RobotModel,
@@ -55,6 +59,12 @@ impl Articulation {
         model.validate()?;
         if model.joints.is_empty() {
             return Err(crate::error::invalid("robot.joints", "a robot needs at least one joint"));
+        }
+        if model.num_dofs() > MAX_DOFS {
+            return Err(crate::error::invalid(
+                "robot.joints",
+                format!("at most {} joints", MAX_DOFS - 3),
+            ));
         }
         let gravity = glam(model.gravity);
         let mut world = World::new(gravity, dt, model.solver_iterations);
@@ -221,7 +231,8 @@ impl Articulation {
             .multibody_joints
             .get_mut(self.joints[0])
             .ok_or_else(|| physics(t, "multibody missing"))?;
-        let mut disp = vec![0.0; nd];
+        let mut buf = [0.0; MAX_DOFS];
+        let disp = &mut buf[..nd];
         let root = mb.root().joint().coords();
         for i in 0..3 {
             disp[i] = x[i] - root[i];
@@ -232,18 +243,27 @@ impl Articulation {
                 .ok_or_else(|| physics(t, "multibody link missing"))?;
             disp[self.dof_index[3 + k]] = x[3 + k] - link.joint().coords()[2];
         }
-        mb.apply_displacements(&disp);
+        mb.apply_displacements(disp);
         mb.forward_kinematics(&world.bodies, false);
         self.place_bodies(mb, &mut world.bodies);
-        let mut qdot = DVector::zeros(nd);
-        for (i, &d) in self.dof_index.iter().enumerate() {
-            qdot[d] = x[nd + i];
+        {
+            let mut qdot = mb.generalized_velocity_mut();
+            for (i, &d) in self.dof_index.iter().enumerate() {
+                qdot[d] = x[nd + i];
+            }
         }
-        mb.generalized_velocity_mut().copy_from(&qdot);
         // Rigid-body velocities are only refreshed inside step(); the drag below reads them
-        // before stepping, so set them now from the body Jacobians.
+        // before stepping, so set them now from the body Jacobians (J q̇ summed in place, in
+        // the same order as the matrix product, without a heap vector per link).
+        let qdot = mb.generalized_velocity();
         for (i, &h) in self.links.iter().enumerate() {
-            let v = mb.body_jacobian(self.link_ids[i]) * &qdot;
+            let jac = mb.body_jacobian(self.link_ids[i]);
+            let mut v = [0.0; 3];
+            for (r, vr) in v.iter_mut().enumerate() {
+                for c in 0..nd {
+                    *vr += jac[(r, c)] * qdot[c];
+                }
+            }
             let body = &mut world.bodies[h];
             body.set_linvel(Vector::new(v[0], v[1]), true);
             body.set_angvel(v[2], true);

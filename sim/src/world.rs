@@ -132,10 +132,12 @@ impl WorldTemplate {
                     cache.len() - 1
                 }
             };
-            // Most recently used last, so eviction drops the least recently used.
-            let scratch = cache.remove(pos);
-            cache.push(scratch);
+            // Most recently used last, so eviction drops the least recently used (a rotation
+            // only when this template was not already the last one used: a Scratch is large).
             let last = cache.len() - 1;
+            if pos != last {
+                cache[pos..].rotate_left(1);
+            }
             let scratch = &mut cache[last];
             f(&mut scratch.world, &mut scratch.pipeline)
         })
