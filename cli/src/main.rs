@@ -53,6 +53,8 @@ enum Command {
     Eval(commands::eval::Args),
     /// Render a policy's rollouts on a task as SVG.
     Render(commands::render::Args),
+    /// Run a method × task grid (the paper's Figure 1) and write plots and a results page.
+    Experiment(commands::experiment::Args),
 }
 
 fn main() -> ExitCode {
@@ -77,6 +79,7 @@ fn main() -> ExitCode {
             Command::Export(a) => commands::export::run(a).await,
             Command::Eval(a) => commands::eval::run(a).await,
             Command::Render(a) => commands::render::run(a).await,
+            Command::Experiment(a) => commands::experiment::run(a).await,
         }
     });
     match result {

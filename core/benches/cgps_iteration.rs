@@ -14,8 +14,12 @@ use point_mass::{PointMassTask, initial_trajectories};
 fn main() {
     let threads = [1usize, 2];
     let iterations = 5u64;
-    println!("CGPS iteration, point mass (4 conditions, T = 40, 12 hidden units), {iterations} iterations");
-    println!("threads  total/iter  traj_opt(sum)  linearize(sum)  jobs_wall  fit      duals    evaluate");
+    println!(
+        "CGPS iteration, point mass (4 conditions, T = 40, 12 hidden units), {iterations} iterations"
+    );
+    println!(
+        "threads  total/iter  traj_opt(sum)  linearize(sum)  jobs_wall  fit      duals    evaluate"
+    );
     for &n in &threads {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("thread pool");
         let (wall, mean) = pool.install(|| run(iterations));
@@ -35,7 +39,13 @@ fn main() {
 /// Mean wall time per iteration and the mean of each timing.
 fn run(iterations: u64) -> (f64, IterationTimings) {
     let task = PointMassTask::new();
-    let mut config = CgpsConfig { algorithm: Algorithm::Cgps, seed: 7, iterations, samples_per_condition: 8, ..CgpsConfig::default() };
+    let mut config = CgpsConfig {
+        algorithm: Algorithm::Cgps,
+        seed: 7,
+        iterations,
+        samples_per_condition: 8,
+        ..CgpsConfig::default()
+    };
     config.policy.hidden = vec![12];
     let q0 = initial_trajectories(&task, &config);
     let mut cgps = Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).expect("valid run");

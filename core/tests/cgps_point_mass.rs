@@ -5,7 +5,6 @@
 #[path = "common/point_mass.rs"]
 mod point_mass;
 
-
 use cgps_core::cgps::{Algorithm, Cgps, CgpsConfig, IterationRecord, run_in_process};
 use cgps_core::problem::{Problem, Split};
 use cgps_core::{ilqg, sampling};
@@ -79,9 +78,15 @@ fn cgps_brings_policy_and_trajectories_into_agreement() {
     for i in 0..task.num_conditions(Split::Test) {
         let c = task.condition(Split::Test, i);
         let zeros = vec![DVector::zeros(2); HORIZON];
-        let optimal = ilqg::optimize(c.dynamics, c.cost, c.initial.mean(), &zeros, &ilqg::IlqgParams::default())
-            .expect("iLQG")
-            .cost;
+        let optimal = ilqg::optimize(
+            c.dynamics,
+            c.cost,
+            c.initial.mean(),
+            &zeros,
+            &ilqg::IlqgParams::default(),
+        )
+        .expect("iLQG")
+        .cost;
         let cost = last.cost_policy_test[i];
         let idle = zero_action_cost(&task, i);
         eprintln!("held-out {i}: policy {cost:.4}, iLQG {optimal:.4}, zero action {idle:.4}");

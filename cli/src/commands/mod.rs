@@ -3,6 +3,7 @@
 pub mod cancel;
 pub mod coordinator;
 pub mod eval;
+pub mod experiment;
 pub mod export;
 pub mod health;
 pub mod render;

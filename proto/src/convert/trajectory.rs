@@ -85,6 +85,11 @@ pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<Vec<DVector<f64>>>, Fie
     let t = dim("horizon", p.horizon, MAX_DIM)?;
     let per_step = dim("per_step", p.per_step, MAX_DIM)?;
     let n = dim("state_dim", p.state_dim, MAX_DIM)?;
+    // No time steps at all is the baselines' result, which carries rollouts instead; the
+    // algorithm's own check decides whether that is acceptable.
+    if t == 0 && p.states.is_empty() {
+        return Ok(Vec::new());
+    }
     if per_step == 0 || n == 0 {
         return Err(FieldError::new("per_step", "must be at least 1 sample of at least 1 state"));
     }
