@@ -3,6 +3,12 @@
 //! (n + m + 1) steps, the speed-up on two threads, and the swimmer.
 //!
 //! `cargo bench -p cgps-sim --bench linearize`
+//!
+//! The machine is shared, so every figure is given twice: wall-clock time, and on-CPU time
+//! (the run time the kernel accounts to this process's threads in `/proc/self/task/*/schedstat`,
+//! in ns), which does not count the time other jobs held the cores. Both are minima over
+//! repetitions, and the step, plain-step and linearization measurements alternate round after
+//! round so that their ratios see the same load.
 
 use std::time::Instant;
 
@@ -15,150 +21,155 @@ use nalgebra::{DMatrix, DVector};
 /// Repetitions of every measurement in one round.
 const REPS: usize = 3;
 
-/// Rounds: the walker's step, plain-step and linearization measurements alternate, round
-/// after round, so that their ratios see the same machine load.
+/// Rounds of alternating walker measurements.
 const ROUNDS: usize = 6;
 
-/// The minimum over repetitions: the machine is shared, and other jobs only ever add time.
-fn minimum(v: Vec<f64>) -> f64 {
-    v.into_iter().fold(f64::INFINITY, f64::min)
-}
-
-/// CPU time of this process so far (user + system), s, from `/proc/self/stat` (fields 14 and
-/// 15, in clock ticks of 1/100 s, Linux's USER_HZ).
+/// On-CPU time of all of this process's threads so far, s.
 fn process_cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").expect("/proc/self/stat");
-    // The command name (field 2) is in parentheses and may hold spaces: count after it.
-    let rest = &stat[stat.rfind(')').expect("stat format") + 2..];
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| fields[i].parse::<f64>().expect("ticks");
-    (ticks(11) + ticks(12)) / 100.0
-}
-
-/// Voluntary context switches of this process's threads so far (a thread that blocks on a
-/// lock, e.g. in the allocator, switches voluntarily).
-fn voluntary_switches() -> u64 {
     let dir = std::fs::read_dir("/proc/self/task").expect("/proc/self/task");
-    dir.filter_map(|e| std::fs::read_to_string(e.ok()?.path().join("status")).ok())
-        .filter_map(|status| {
-            let line = status.lines().find(|l| l.starts_with("voluntary_ctxt_switches:"))?;
-            line.split_whitespace().nth(1)?.parse::<u64>().ok()
-        })
-        .sum()
+    let ns: u64 = dir
+        .filter_map(|e| std::fs::read_to_string(e.ok()?.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .sum();
+    ns as f64 * 1e-9
 }
 
-/// One linearization figure: the minimum wall time per time step, µs; the mean CPU time per
-/// time step over all repetitions, µs; and the voluntary context switches per repetition.
-struct LinFigure {
-    wall_us: f64,
-    cpu_us: f64,
-    switches: f64,
+/// Wall-clock and on-CPU time per unit, µs, each the minimum over repetitions.
+#[derive(Clone, Copy)]
+struct Figure {
+    wall: f64,
+    cpu: f64,
 }
 
-/// Linearizes (xs, us) `REPS` times on a pool of `threads`.
-fn lin_us(
+impl Figure {
+    const NONE: Figure = Figure { wall: f64::INFINITY, cpu: f64::INFINITY };
+
+    fn min(self, other: Figure) -> Figure {
+        Figure { wall: self.wall.min(other.wall), cpu: self.cpu.min(other.cpu) }
+    }
+}
+
+/// Runs `f` `REPS` times; `units` is how many units (time steps) one run covers.
+///
+/// The kernel brings a thread's run time up to date when the thread stops running, so the
+/// measuring thread sleeps briefly before each reading (and the pool's workers have gone idle).
+fn measure(units: usize, mut f: impl FnMut()) -> Figure {
+    let settle = || std::thread::sleep(std::time::Duration::from_millis(3));
+    (0..REPS).fold(Figure::NONE, |best, _| {
+        settle();
+        let (cpu0, start) = (process_cpu_seconds(), Instant::now());
+        f();
+        let wall = start.elapsed().as_secs_f64();
+        settle();
+        let cpu = process_cpu_seconds() - cpu0;
+        let k = 1e6 / units as f64;
+        best.min(Figure { wall: wall * k, cpu: cpu * k })
+    })
+}
+
+/// Time per time step of linearizing (xs, us) on a pool of `threads`.
+fn lin(
     d: &dyn Dynamics,
     xs: &[DVector<f64>],
     us: &[DVector<f64>],
     method: FdMethod,
-    threads: usize,
-) -> LinFigure {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+    pool: &rayon::ThreadPool,
+) -> Figure {
     let n = d.state_dim();
     let fd = FdParams { method, epsilon: if method == FdMethod::Forward { 1e-7 } else { 1e-5 } };
     let noise = DMatrix::zeros(n, n);
-    let steps = (xs.len() - 1) as f64;
-    let (cpu0, sw0) = (process_cpu_seconds(), voluntary_switches());
-    let samples = (0..REPS)
-        .map(|_| {
-            pool.install(|| {
-                let start = Instant::now();
-                std::hint::black_box(linearize(d, xs, us, &fd, &noise).expect("linearize"));
-                start.elapsed().as_secs_f64() / steps * 1e6
-            })
+    measure(xs.len() - 1, || {
+        pool.install(|| {
+            std::hint::black_box(linearize(d, xs, us, &fd, &noise).expect("linearize"));
         })
-        .collect();
-    let cpu = process_cpu_seconds() - cpu0;
-    let switches = voluntary_switches().saturating_sub(sw0) as f64 / REPS as f64;
-    LinFigure { wall_us: minimum(samples), cpu_us: cpu / (REPS as f64 * steps) * 1e6, switches }
+    })
 }
 
-/// Minimum time (µs) of one Markov step over the trajectory, on one thread.
-fn step_us(d: &dyn Dynamics, xs: &[DVector<f64>], us: &[DVector<f64>]) -> f64 {
-    let samples = (0..REPS)
-        .map(|_| {
-            let start = Instant::now();
-            for t in 0..xs.len() - 1 {
-                std::hint::black_box(d.step(t, &xs[t], &us[t]).expect("step"));
+/// Passes over the trajectory per step or plain-step measurement (about 0.1 s of work, long
+/// against the scheduler's accounting granularity).
+const PASSES: usize = 20;
+
+/// Time of one Markov step over the trajectory, on the one-thread pool (as the linearization).
+fn step(
+    d: &dyn Dynamics,
+    xs: &[DVector<f64>],
+    us: &[DVector<f64>],
+    pool: &rayon::ThreadPool,
+) -> Figure {
+    measure(PASSES * (xs.len() - 1), || {
+        pool.install(|| {
+            for _ in 0..PASSES {
+                for t in 0..xs.len() - 1 {
+                    std::hint::black_box(d.step(t, &xs[t], &us[t]).expect("step"));
+                }
             }
-            start.elapsed().as_secs_f64() / (xs.len() - 1) as f64 * 1e6
         })
-        .collect();
-    minimum(samples)
+    })
 }
 
-/// Minimum time (µs) of one plain rapier step in a continuously stepped world.
-fn raw_us(d: &RobotDynamics, xs: &[DVector<f64>], us: &[DVector<f64>]) -> f64 {
+/// Time of one plain rapier step in a continuously stepped world, on the one-thread pool.
+fn raw(
+    d: &RobotDynamics,
+    xs: &[DVector<f64>],
+    us: &[DVector<f64>],
+    pool: &rayon::ThreadPool,
+) -> Figure {
     let steps = xs.len() - 1;
-    let samples = (0..REPS)
-        .map(|_| {
-            let start = Instant::now();
-            std::hint::black_box(d.rollout_persistent(&xs[0], &us[..steps]).expect("rollout"));
-            start.elapsed().as_secs_f64() / steps as f64 * 1e6
+    measure(PASSES * steps, || {
+        pool.install(|| {
+            for _ in 0..PASSES {
+                std::hint::black_box(d.rollout_persistent(&xs[0], &us[..steps]).expect("rollout"));
+            }
         })
-        .collect();
-    minimum(samples)
-}
-
-/// The minimum wall time and the mean CPU time and switches over rounds.
-fn combine(figures: &[LinFigure]) -> LinFigure {
-    let k = figures.len() as f64;
-    LinFigure {
-        wall_us: figures.iter().map(|f| f.wall_us).fold(f64::INFINITY, f64::min),
-        cpu_us: figures.iter().map(|f| f.cpu_us).sum::<f64>() / k,
-        switches: figures.iter().map(|f| f.switches).sum::<f64>() / k,
-    }
+    })
 }
 
 fn main() {
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("load average: {}", load.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+
     let walker = TaskSpec::walker_default().build().expect("walker");
     let demo = demo_rollout(&walker, Split::Train, 0, 201).expect("demo");
     let d = walker.dynamics(Split::Train, 0).expect("dynamics");
-    let (n, m) = (18, 6);
-    let (mut step, mut raw) = (f64::INFINITY, f64::INFINITY);
-    let (mut f1, mut f2) = (vec![], vec![]);
+    let (x, u) = (&demo.x[..], &demo.u[..]);
+    let k = (18 + 6 + 1) as f64;
+    let [mut st, mut rw, mut f1, mut f2] = [Figure::NONE; 4];
     for _ in 0..ROUNDS {
-        step = step.min(step_us(d, &demo.x, &demo.u));
-        raw = raw.min(raw_us(d, &demo.x, &demo.u));
-        f1.push(lin_us(d, &demo.x, &demo.u, FdMethod::Forward, 1));
-        f2.push(lin_us(d, &demo.x, &demo.u, FdMethod::Forward, 2));
+        st = st.min(step(d, x, u, &one));
+        rw = rw.min(raw(d, x, u, &one));
+        f1 = f1.min(lin(d, x, u, FdMethod::Forward, &one));
+        f2 = f2.min(lin(d, x, u, FdMethod::Forward, &two));
     }
-    let (fwd1, fwd2) = (combine(&f1), combine(&f2));
-    let cen1 = lin_us(d, &demo.x, &demo.u, FdMethod::Central, 1).wall_us;
-    let k = (n + m + 1) as f64;
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    println!("load average: {}", load.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
-    println!("walker: Markov step {step:.2} µs, plain rapier step {raw:.2} µs");
-    println!("walker forward FD, 1 thread: {:.1} µs per time step (target <= 600)", fwd1.wall_us);
+    let c1 = lin(d, x, u, FdMethod::Central, &one);
+    println!("                                          wall µs    on-CPU µs");
+    println!("walker Markov step                       {:8.2}   {:8.2}", st.wall, st.cpu);
+    println!("walker plain rapier step                 {:8.2}   {:8.2}", rw.wall, rw.cpu);
     println!(
-        "  overhead beyond {k} Markov steps: {:+.1}% (target <= 15%)",
-        (fwd1.wall_us / (k * step) - 1.0) * 100.0
+        "walker forward FD, 1 thread, per step    {:8.1}   {:8.1}   (target <= 600)",
+        f1.wall, f1.cpu
     );
     println!(
-        "  overhead beyond {k} plain rapier steps: {:+.1}%",
-        (fwd1.wall_us / (k * raw) - 1.0) * 100.0
+        "  overhead beyond {k} Markov steps        {:+7.1}%   {:+7.1}%   (target <= 15%)",
+        (f1.wall / (k * st.wall) - 1.0) * 100.0,
+        (f1.cpu / (k * st.cpu) - 1.0) * 100.0
     );
-    println!("walker central FD, 1 thread: {cen1:.1} µs per time step");
     println!(
-        "walker forward FD, 2 threads: {:.1} µs per time step, speed-up {:.2}x (target >= 1.8)",
-        fwd2.wall_us,
-        fwd1.wall_us / fwd2.wall_us
+        "  overhead beyond {k} plain steps         {:+7.1}%   {:+7.1}%",
+        (f1.wall / (k * rw.wall) - 1.0) * 100.0,
+        (f1.cpu / (k * rw.cpu) - 1.0) * 100.0
     );
-    // Wall-clock speed-up needs two idle cores. The CPU time per time step and the voluntary
-    // context switches show whether two threads do more work, or block, than one.
+    println!("walker central FD, 1 thread, per step    {:8.1}   {:8.1}", c1.wall, c1.cpu);
+    // On two threads the on-CPU time is the sum over both: equal to one thread's means the
+    // parallel run does no extra work (no allocator or cache contention to speak of), so the
+    // wall-clock speed-up is then limited only by how much of the two cores the machine gives.
     println!(
-        "  CPU per time step (mean over rounds): 1 thread {:.1} µs, 2 threads {:.1} µs; voluntary switches per run: {:.0} vs {:.0}",
-        fwd1.cpu_us, fwd2.cpu_us, fwd1.switches, fwd2.switches
+        "walker forward FD, 2 threads, per step   {:8.1}   {:8.1}   speed-up {:.2}x (target >= 1.8); on-CPU 2 threads / 1 thread {:.3}",
+        f2.wall,
+        f2.cpu,
+        f1.wall / f2.wall,
+        f2.cpu / f1.cpu
     );
 
     let swimmer = TaskSpec::swimmer_default().build().expect("swimmer");
@@ -167,9 +178,11 @@ fn main() {
         .map(|t| DVector::from_fn(2, |k, _| 3.0 * ((t as f64) * 0.3 - k as f64).sin()))
         .collect();
     let xs = s.rollout(&DVector::zeros(10), &us[..200]).expect("rollout");
-    let sw = lin_us(s, &xs, &us[..201], FdMethod::Forward, 1).wall_us;
-    let swc = lin_us(s, &xs, &us[..201], FdMethod::Central, 1).wall_us;
+    let sw = lin(s, &xs, &us, FdMethod::Forward, &one);
+    let swc = lin(s, &xs, &us, FdMethod::Central, &one);
     println!(
-        "swimmer forward FD, 1 thread: {sw:.1} µs per time step (target <= 150); central {swc:.1} µs"
+        "swimmer forward FD, 1 thread, per step   {:8.1}   {:8.1}   (target <= 150)",
+        sw.wall, sw.cpu
     );
+    println!("swimmer central FD, 1 thread, per step   {:8.1}   {:8.1}", swc.wall, swc.cpu);
 }
