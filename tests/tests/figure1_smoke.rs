@@ -1,0 +1,81 @@
+//! The Figure 1 pipeline in CI: a shortened swimmer run through the real service (`cgps
+//! train`: an embedded coordinator and two workers over loopback gRPC) whose policy cost and
+//! KL must fall, and `cgps experiment` on it writing its plot and results page.
+
+use std::path::Path;
+
+use cgps_tests::procs::cgps_bin;
+
+fn configs() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test")
+}
+
+fn mean(v: &serde_json::Value) -> f64 {
+    let xs: Vec<f64> = v.as_array().expect("array").iter().filter_map(|x| x.as_f64()).collect();
+    assert!(!xs.is_empty(), "empty per-condition list");
+    xs.iter().sum::<f64>() / xs.len() as f64
+}
+
+#[test]
+fn shortened_swimmer_run_lowers_policy_cost_and_kl() {
+    let out = tempfile::tempdir().expect("scratch dir");
+    let run = out.path().join("run");
+    let status = std::process::Command::new(cgps_bin())
+        .arg("train")
+        .arg(configs().join("swimmer-smoke.toml"))
+        .args(["--workers", "2", "--no-progress", "--out"])
+        .arg(&run)
+        .status()
+        .expect("cgps train runs");
+    assert!(status.success(), "cgps train failed");
+
+    let events = std::fs::read_to_string(run.join("events.jsonl")).expect("events.jsonl");
+    let records: Vec<serde_json::Value> = events
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("JSON line"))
+        .filter_map(|v| v.get("iteration").cloned())
+        .collect();
+    assert_eq!(records.len(), 8, "one record per iteration");
+    let (first, last) = (&records[0], &records[records.len() - 1]);
+    let (cost0, cost1) = (mean(&first["cost_policy"]), mean(&last["cost_policy"]));
+    let (kl0, kl1) = (mean(&first["kl"]), mean(&last["kl"]));
+    eprintln!("policy cost {cost0} -> {cost1}, KL {kl0} -> {kl1}");
+    assert!(cost1 < cost0, "the policy's cost did not fall: {cost0} -> {cost1}");
+    assert!(kl1 < kl0, "the KL did not fall: {kl0} -> {kl1}");
+    for file in ["policy.json", "progress.csv", "cost.svg", "config.toml"] {
+        assert!(run.join(file).exists(), "{file} missing from the run directory");
+    }
+}
+
+#[test]
+fn experiment_writes_plot_and_results_page() {
+    let out = tempfile::tempdir().expect("scratch dir");
+    let spec = out.path().join("spec.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "max_cost = 1000.0\nmethods = [\"cgps\", \"dagger\"]\n[[task]]\nname = \"smoke\"\nconfig = \"{}\"\n",
+            configs().join("swimmer-smoke.toml").display()
+        ),
+    )
+    .expect("spec");
+    let results = out.path().join("docs").join("RESULTS.md");
+    let status = std::process::Command::new(cgps_bin())
+        .arg("experiment")
+        .arg(&spec)
+        .arg("--out")
+        .arg(out.path().join("runs"))
+        .arg("--results")
+        .arg(&results)
+        .args(["--workers", "2"])
+        .status()
+        .expect("cgps experiment runs");
+    assert!(status.success(), "cgps experiment failed");
+    let page = std::fs::read_to_string(&results).expect("results page");
+    assert!(page.contains("| smoke | cgps |"), "{page}");
+    assert!(page.contains("| smoke | dagger |"), "{page}");
+    let plot = std::fs::read_to_string(out.path().join("docs/results/smoke.svg")).expect("plot");
+    assert_eq!(plot.matches("<polyline").count(), 3, "cgps, dagger and the initial example");
+    assert!(out.path().join("docs/results/smoke-cgps-train.svg").exists(), "CGPS rollout render");
+    assert!(Path::new(&out.path().join("runs/smoke/dagger/run/policy.json")).exists());
+}
