@@ -62,8 +62,7 @@ impl Scheduler {
         jobs: Vec<TrajectoryJob>,
         cancel: &mut watch::Receiver<bool>,
     ) -> Result<Vec<TrajectoryResult>, CoordinatorError> {
-        let wire: Vec<Arc<pb::TrajectoryJob>> =
-            jobs.iter().map(|j| Arc::new(pb::TrajectoryJob::from(j))).collect();
+        let jobs: Vec<Arc<TrajectoryJob>> = jobs.into_iter().map(Arc::new).collect();
         let mut results: Vec<Option<TrajectoryResult>> = vec![None; jobs.len()];
         let mut remaining = jobs.len();
         let mut queue: VecDeque<(usize, u32)> = (0..jobs.len()).map(|i| (i, 0)).collect();
@@ -76,15 +75,8 @@ impl Scheduler {
                 let Some(lease) = self.pool.try_acquire() else { break };
                 queue.pop_front();
                 in_flight.push(
-                    self.attempt(
-                        lease,
-                        run_id,
-                        task_spec_json.clone(),
-                        &jobs[idx],
-                        wire[idx].clone(),
-                        attempt,
-                    )
-                    .map_idx(idx, attempt),
+                    self.attempt(lease, run_id, task_spec_json.clone(), jobs[idx].clone(), attempt)
+                        .map_idx(idx, attempt),
                 );
             }
             tokio::select! {
@@ -139,8 +131,7 @@ impl Scheduler {
         lease: Lease,
         run_id: &str,
         task_spec_json: Arc<String>,
-        job: &TrajectoryJob,
-        wire: Arc<pb::TrajectoryJob>,
+        job: Arc<TrajectoryJob>,
         attempt: u32,
     ) -> impl std::future::Future<Output = Outcome> + use<> {
         let span = tracing::info_span!(
@@ -163,10 +154,19 @@ impl Scheduler {
         async move {
             metrics.jobs_dispatched.inc();
             let started = Instant::now();
+            // Converting a walker job copies megabytes: off the async threads, and per attempt
+            // (retries are rare) rather than all jobs up front before the first dispatch.
+            let wire =
+                match tokio::task::spawn_blocking(move || pb::TrajectoryJob::from(job.as_ref()))
+                    .await
+                {
+                    Ok(w) => w,
+                    Err(e) => return Outcome::Fatal(format!("encoding the job panicked: {e}")),
+                };
             let mut request = tonic::Request::new(pb::OptimizeTrajectoryRequest {
                 key: Some(key),
                 task_spec_json: task_spec_json.as_ref().clone(),
-                job: Some(wire.as_ref().clone()),
+                job: Some(wire),
             });
             request.set_timeout(timeout);
             let mut client = lease.client.clone();
@@ -182,21 +182,29 @@ impl Scheduler {
                     Outcome::Retry(format!("no answer from {} within {timeout:?}", lease.worker_id))
                 }
                 Ok(Ok(response)) => {
-                    let response = response.into_inner();
-                    match response.result {
-                        Some(r) => {
-                            match TrajectoryResult::try_from(r).map_err(|e| e.within("result")) {
-                                Ok(result) => {
-                                    metrics.job_duration.observe(started.elapsed().as_secs_f64());
-                                    Outcome::Done(Box::new(result))
-                                }
-                                Err(e) => Outcome::Retry(format!(
-                                    "malformed result from {}: {e}",
-                                    lease.worker_id
-                                )),
-                            }
+                    let worker = lease.worker_id.clone();
+                    // The worker is free again as soon as its answer is in: release the slot
+                    // before decoding, so the next job overlaps with the decode.
+                    drop(lease);
+                    let Some(result) = response.into_inner().result else {
+                        return Outcome::Retry(format!("empty result from {worker}"));
+                    };
+                    // Decoding checks every A_t and S_t of q_i (milliseconds for a walker).
+                    let decoded = tokio::task::spawn_blocking(move || {
+                        TrajectoryResult::try_from(result).map_err(|e| e.within("result"))
+                    })
+                    .await;
+                    match decoded {
+                        Ok(Ok(result)) => {
+                            metrics.job_duration.observe(started.elapsed().as_secs_f64());
+                            Outcome::Done(Box::new(result))
                         }
-                        None => Outcome::Retry(format!("empty result from {}", lease.worker_id)),
+                        Ok(Err(e)) => {
+                            Outcome::Retry(format!("malformed result from {worker}: {e}"))
+                        }
+                        Err(e) => Outcome::Retry(format!(
+                            "decoding the result from {worker} panicked: {e}"
+                        )),
                     }
                 }
                 Ok(Err(status)) => {

@@ -1,4 +1,5 @@
 //! Every shipped run config parses and validates; a typo anywhere is an error naming it.
+//! (Experiment grids such as `figure1.toml`, which list run configs, are `cgps experiment`'s.)
 
 use cgps_coordinator::RunConfig;
 
@@ -7,13 +8,21 @@ fn shipped() -> Vec<std::path::PathBuf> {
     let mut files = Vec::new();
     for dir in [root.clone(), root.join("test")] {
         for e in std::fs::read_dir(&dir).expect("configs dir").flatten() {
-            if e.path().extension().is_some_and(|x| x == "toml") {
+            if e.path().extension().is_some_and(|x| x == "toml") && !is_experiment_grid(&e.path()) {
                 files.push(e.path());
             }
         }
     }
     files.sort();
     files
+}
+
+/// An experiment grid has a `methods` list and an array of `[[task]]` entries naming configs.
+fn is_experiment_grid(path: &std::path::Path) -> bool {
+    let text = std::fs::read_to_string(path).expect("readable");
+    let table: toml::Table =
+        toml::from_str(&text).unwrap_or_else(|e| panic!("{}: not TOML: {e}", path.display()));
+    table.contains_key("methods") && table.get("task").is_some_and(|t| t.is_array())
 }
 
 #[test]

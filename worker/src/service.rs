@@ -59,6 +59,32 @@ impl WorkerService {
     }
 }
 
+/// Counts a job as running from its start until the blocking compute ends (dropped there),
+/// even when the caller has gone away in between.
+struct Running {
+    gauge: prometheus_client::metrics::gauge::Gauge,
+    seconds: prometheus_client::metrics::histogram::Histogram,
+    start: Instant,
+}
+
+impl Running {
+    fn start(metrics: &WorkerMetrics) -> Self {
+        metrics.jobs_running.inc();
+        Self {
+            gauge: metrics.jobs_running.clone(),
+            seconds: metrics.job_seconds.clone(),
+            start: Instant::now(),
+        }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        self.gauge.dec();
+        self.seconds.observe(self.start.elapsed().as_secs_f64());
+    }
+}
+
 fn job_error_status(e: &JobError) -> Status {
     match e {
         JobError::InvalidTask(reason) => {
@@ -107,37 +133,47 @@ impl WorkerService {
             )));
         };
         let key = req.key.ok_or_else(|| FieldError::new("key", "is required"))?;
-        let job: TrajectoryJob = req
-            .job
-            .ok_or_else(|| FieldError::new("job", "is required"))?
-            .try_into()
-            .map_err(|e: FieldError| e.within("job"))?;
-        if job.iteration != key.iteration || job.condition != key.condition as usize {
-            return Err(
-                FieldError::new("key", "iteration and condition differ from the job's").into()
-            );
-        }
+        let wire = req.job.ok_or_else(|| FieldError::new("job", "is required"))?;
         let state = self.state.clone();
         let runner = self.runner.clone();
         let spec = req.task_spec_json;
         let span = tracing::Span::current();
-        state.metrics.jobs_running.inc();
-        let start = Instant::now();
-        // The permit moves into the blocking task: if the caller gives up (deadline), the job
-        // still holds its slot until the compute really ends.
+        let running = Running::start(&state.metrics);
+        // Decoding (which checks every A_t and S_t) and the compute both run on the blocking
+        // pool. The permit moves into the blocking task: if the caller gives up (deadline),
+        // the job still holds its slot until the compute really ends.
         let outcome = tokio::task::spawn_blocking(move || {
             let _permit = permit;
-            span.in_scope(|| runner.run(&spec, &job))
+            let _running = running;
+            span.in_scope(|| {
+                let job: TrajectoryJob =
+                    wire.try_into().map_err(|e: FieldError| e.within("job"))?;
+                if job.iteration != key.iteration || job.condition != key.condition as usize {
+                    return Err(FieldError::new(
+                        "key",
+                        "iteration and condition differ from the job's",
+                    ));
+                }
+                // The result is converted here too: it copies megabytes.
+                Ok((
+                    key,
+                    runner
+                        .run(&spec, &job)
+                        .map(|r| (r.timings.total, pb::TrajectoryResult::from(&r))),
+                ))
+            })
         })
         .await;
-        self.state.metrics.jobs_running.dec();
-        self.state.metrics.job_seconds.observe(start.elapsed().as_secs_f64());
-        let result = match outcome {
-            Ok(Ok(result)) => result,
-            Ok(Err(e)) => {
+        let (key, result) = match outcome {
+            Ok(Ok((key, Ok(result)))) => (key, result),
+            Ok(Ok((_, Err(e)))) => {
                 self.state.metrics.jobs_failed.inc();
                 tracing::warn!(error = %e, "job failed");
                 return Err(job_error_status(&e));
+            }
+            Ok(Err(bad_request)) => {
+                self.state.metrics.jobs_failed.inc();
+                return Err(bad_request.into());
             }
             Err(join) => {
                 self.state.metrics.jobs_failed.inc();
@@ -145,10 +181,10 @@ impl WorkerService {
             }
         };
         self.state.metrics.jobs_completed.inc();
-        tracing::debug!(seconds = result.timings.total, "job done");
+        tracing::debug!(seconds = result.0, "job done");
         Ok(Response::new(pb::OptimizeTrajectoryResponse {
             key: Some(key),
-            result: Some((&result).into()),
+            result: Some(result.1),
             worker_id: self.state.worker_id.clone(),
         }))
     }
