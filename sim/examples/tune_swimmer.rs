@@ -106,38 +106,37 @@ fn main() {
         }
         return;
     }
-    let start = Instant::now();
-    let init = task.initial_trajectory(0).expect("init");
-    let sol = &init.solution;
-    let last = sol.x.len() - 1;
-    let rep = task.success(Split::Train, 0, &sol.x, &sol.u).expect("report");
-    let h = last / 2;
-    let vl = (sol.x[last][0] - sol.x[h][0]) / ((last - h) as f64 * dt);
-    let maxu = sol.u.iter().map(|u| u.amax()).fold(0.0, f64::max);
-    let maxq = sol.x.iter().map(|x| x.rows(3, m).amax()).fold(0.0, f64::max);
-    println!(
-        "iLQG: {} it, converged {}, cost {:.4} -> {:.4}, v {:.3} (late {vl:.3}), max|u| {maxu:.2}, max|q| {maxq:.2}, success {}, {:.1} s",
-        sol.iterations,
-        sol.converged,
-        sol.cost_history[0],
-        sol.cost,
-        rep.mean_forward_velocity,
-        rep.success,
-        start.elapsed().as_secs_f64()
-    );
-    if args.get(2).map(String::as_str) == Some("trace") {
-        for t in (0..=last).step_by(5) {
-            println!(
-                "t {t:3} x {:+.3} vx {:+.3} q {:?} u {:?}",
-                sol.x[t][0],
-                sol.x[t][n / 2],
-                sol.x[t]
-                    .rows(2, m + 1)
-                    .iter()
-                    .map(|v| (v * 100.0).round() / 100.0)
-                    .collect::<Vec<_>>(),
-                sol.u[t].iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()
-            );
+    for i in 0..task.spec().train.len() {
+        let start = Instant::now();
+        let init = task.initial_trajectory(i).expect("init");
+        let sol = &init.solution;
+        let last = sol.x.len() - 1;
+        let rep = task.success(Split::Train, i, &sol.x, &sol.u).expect("report");
+        let h = last / 2;
+        let vl = (sol.x[last][0] - sol.x[h][0]) / ((last - h) as f64 * dt);
+        let maxu = sol.u.iter().map(|u| u.amax()).fold(0.0, f64::max);
+        let maxq = sol.x.iter().map(|x| x.rows(3, m).amax()).fold(0.0, f64::max);
+        println!(
+            "condition {i} iLQG: {} it, converged {}, cost {:.4} -> {:.4}, v {:.3} (late {vl:.3}), max|u| {maxu:.2}, max|q| {maxq:.2}, success {}, {:.1} s",
+            sol.iterations,
+            sol.converged,
+            sol.cost_history[0],
+            sol.cost,
+            rep.mean_forward_velocity,
+            rep.success,
+            start.elapsed().as_secs_f64()
+        );
+        if args.get(2).map(String::as_str) == Some("trace") {
+            for t in (0..=last).step_by(5) {
+                let q: Vec<f64> =
+                    sol.x[t].rows(2, m + 1).iter().map(|v| (v * 100.0).round() / 100.0).collect();
+                let u: Vec<f64> = sol.u[t].iter().map(|v| (v * 100.0).round() / 100.0).collect();
+                println!(
+                    "t {t:3} x {:+.3} vx {:+.3} q {q:?} u {u:?}",
+                    sol.x[t][0],
+                    sol.x[t][n / 2]
+                );
+            }
         }
     }
 }

@@ -34,7 +34,10 @@ pub struct InitParams {
     pub ilqg: IlqgParams,
     /// Settings of the conversion to q(τ) (finite differences, dynamics noise).
     pub traj_opt: TrajOptParams,
-    /// Swimmer: amplitude of the initial travelling-wave torques, N·m. Default 3.
+    /// Swimmer: amplitude of the initial travelling-wave torques, N·m. Default 1: it bends the
+    /// joints by about 0.3 rad, and iLQG grows the stroke from there; 3 N·m bent them by about
+    /// 1 rad, and iLQG's first steps from perturbed starts then drove joints into their limits
+    /// and torques onto the clamp, where it stalled (at 0.1–0.25 m/s).
     pub wave_amplitude: f64,
     /// Swimmer: period of the initial travelling wave, s. Default 1.
     pub wave_period: f64,
@@ -49,7 +52,7 @@ impl Default for InitParams {
         Self {
             ilqg: IlqgParams { max_iterations: 100, ..IlqgParams::default() },
             traj_opt: TrajOptParams::default(),
-            wave_amplitude: 3.0,
+            wave_amplitude: 1.0,
             wave_period: 1.0,
             tracking_state_weight: 1.0,
             tracking_action_weight: 1e-3,

@@ -2,7 +2,8 @@
 //! more, and DDP tracking of the demonstration gives a walking q(τ).
 
 use cgps_core::{Dynamics, Problem, Split};
-use cgps_sim::TaskSpec;
+use cgps_sim::spec::InitialPerturbation;
+use cgps_sim::{ConditionSpec, TaskSpec};
 
 #[test]
 fn ilqg_makes_the_swimmer_swim_forward() {
@@ -38,6 +39,28 @@ fn ilqg_makes_the_swimmer_swim_forward() {
     let q = &init.q;
     assert_eq!(q.horizon(), task.horizon());
     assert_eq!(q.x_hat(), &sol.x[..]);
+}
+
+#[test]
+fn ilqg_swims_from_a_perturbed_start() {
+    // Joint angles, root height and angle perturbed by 0.05 rad (as in the experiment
+    // configs): iLQG must not stall with joints on their limits or torques on the clamp.
+    let mut spec = TaskSpec::swimmer_default();
+    spec.train = vec![ConditionSpec {
+        initial: InitialPerturbation { seed: 3, position_std: 0.05, ..Default::default() },
+        ..ConditionSpec::default()
+    }];
+    let task = spec.build().expect("swimmer");
+    let init = task.initial_trajectory(0).expect("iLQG");
+    let sol = &init.solution;
+    let target = task.cost(Split::Train, 0).expect("cost").params().target_velocity;
+    let report = task.success(Split::Train, 0, &sol.x, &sol.u).expect("report");
+    eprintln!("perturbed start: mean forward velocity {}", report.mean_forward_velocity);
+    assert!(
+        report.success && report.mean_forward_velocity >= 0.8 * target,
+        "perturbed start swims at {} of target {target}",
+        report.mean_forward_velocity
+    );
 }
 
 #[test]
