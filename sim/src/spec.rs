@@ -120,8 +120,8 @@ impl TaskSpec {
     /// The 3-link swimmer, one training condition from rest, T = 200 at dt = 0.05 s (10 s:
     /// the gait needs about one 1 s stroke to start, so a longer horizon is what lets the mean
     /// velocity over the horizon approach the target). Success is a mean forward velocity of at
-    /// least 80% of the cost's 0.4 m/s target. The swimmer's iLQG gets 200 iterations (about
-    /// 94% of the target; 100 iterations give about 91%).
+    /// least 80% of the cost's 0.4 m/s target. The swimmer's iLQG gets up to 200 iterations
+    /// (from rest it reaches about 95% of the target).
     pub fn swimmer_default() -> Self {
         let mut init = InitParams::default();
         init.ilqg.max_iterations = 200;
