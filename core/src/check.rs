@@ -64,16 +64,21 @@ pub fn spd(what: &str, t: usize, m: &DMatrix<f64>) -> Result<()> {
     Ok(())
 }
 
-/// Checks that a square matrix is symmetric positive semidefinite (smallest eigenvalue above
-/// `-1e-9` times its scale).
+/// Checks that a square matrix is symmetric positive semidefinite: its smallest eigenvalue is
+/// above `-1e-9` times its scale, tested by a Cholesky factorization of M + 1e-9·scale·I.
+///
+/// Cholesky rather than eigenvalues because every received trajectory distribution checks T
+/// state covariances (500 of 18×18 for the walker): the factorization is an order of magnitude
+/// cheaper, and it succeeds exactly when the shifted matrix is positive definite.
 pub fn psd(what: &str, t: usize, m: &DMatrix<f64>) -> Result<()> {
     symmetric(what, t, m)?;
-    if m.nrows() == 0 {
+    let n = m.nrows();
+    if n == 0 {
         return Ok(());
     }
     let scale = m.amax().max(1.0);
-    let min_eig = m.clone().symmetric_eigenvalues().min();
-    if min_eig < -1e-9 * scale {
+    let shifted = m + DMatrix::identity(n, n) * (1e-9 * scale);
+    if shifted.cholesky().is_none() {
         return Err(CoreError::NotPositiveDefinite { what: what.to_string(), t });
     }
     Ok(())
