@@ -59,11 +59,10 @@ impl Lease {
 
     /// Stops sending this worker new jobs until its next heartbeat says otherwise.
     pub fn mark_not_accepting(&self) {
-        if let Some(e) = self.pool.lock().get_mut(&self.worker_id) {
-            if e.generation == self.generation {
+        if let Some(e) = self.pool.lock().get_mut(&self.worker_id)
+            && e.generation == self.generation {
                 e.accepting = false;
             }
-        }
         self.pool.bump();
     }
 }
@@ -191,11 +190,10 @@ impl WorkerPool {
     }
 
     fn release(&self, worker_id: &str, generation: u64) {
-        if let Some(e) = self.lock().get_mut(worker_id) {
-            if e.generation == generation {
+        if let Some(e) = self.lock().get_mut(worker_id)
+            && e.generation == generation {
                 e.running = e.running.saturating_sub(1);
             }
-        }
         self.bump();
     }
 

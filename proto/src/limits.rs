@@ -26,6 +26,13 @@ pub fn trajectory_doubles(t: usize, n: usize, m: usize) -> usize {
     t * (n + m + n * m + m * m + n * n)
 }
 
+/// HTTP/2 stream flow-control window, bytes. The default 64 KiB makes a 4 MB job take dozens
+/// of window updates (round trips) even on loopback; a window of the job size sends it in one go.
+pub const STREAM_WINDOW_BYTES: u32 = 8 << 20;
+
+/// HTTP/2 connection flow-control window, bytes: room for a few jobs in flight at once.
+pub const CONNECTION_WINDOW_BYTES: u32 = 32 << 20;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -37,10 +44,3 @@ mod tests {
         assert!(bytes < MAX_JOB_MESSAGE_BYTES, "{bytes} bytes do not fit");
     }
 }
-
-/// HTTP/2 stream flow-control window, bytes. The default 64 KiB makes a 4 MB job take dozens
-/// of window updates (round trips) even on loopback; a window of the job size sends it in one go.
-pub const STREAM_WINDOW_BYTES: u32 = 8 << 20;
-
-/// HTTP/2 connection flow-control window, bytes: room for a few jobs in flight at once.
-pub const CONNECTION_WINDOW_BYTES: u32 = 32 << 20;

@@ -97,14 +97,13 @@ pub async fn policy_bits(c: &mut CoordinatorClient<AuthChannel>, run_id: &str) -
 pub fn wait_workers(metrics: &str, n: f64, timeout: Duration) {
     let deadline = Instant::now() + timeout;
     loop {
-        if let Ok(text) = prometheus::scrape(metrics) {
-            if prometheus::parse(&text)
+        if let Ok(text) = prometheus::scrape(metrics)
+            && prometheus::parse(&text)
                 .map(|m| m.value("cgps_workers_alive", &[]) == Some(n))
                 .unwrap_or(false)
             {
                 return;
             }
-        }
         assert!(Instant::now() < deadline, "{n} workers did not register within {timeout:?}");
         std::thread::sleep(Duration::from_millis(25));
     }

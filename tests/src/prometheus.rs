@@ -63,11 +63,10 @@ fn family_of<'a>(name: &'a str, types: &HashMap<String, String>) -> Option<&'a s
         return Some(name);
     }
     for suffix in ["_total", "_bucket", "_sum", "_count", "_created"] {
-        if let Some(base) = name.strip_suffix(suffix) {
-            if types.contains_key(base) {
+        if let Some(base) = name.strip_suffix(suffix)
+            && types.contains_key(base) {
                 return Some(base);
             }
-        }
     }
     None
 }

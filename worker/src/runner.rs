@@ -56,12 +56,11 @@ impl SimRunner {
         let mut hasher = DefaultHasher::new();
         spec_json.hash(&mut hasher);
         let key = hasher.finish();
-        if let Ok(cache) = self.cache.lock() {
-            if let Some((spec, task)) = cache.get(&key) {
-                if spec == spec_json {
-                    return Ok(task.clone());
-                }
-            }
+        if let Ok(cache) = self.cache.lock()
+            && let Some((spec, task)) = cache.get(&key)
+            && spec == spec_json
+        {
+            return Ok(task.clone());
         }
         let spec: TaskSpec =
             serde_json::from_str(spec_json).map_err(|e| JobError::InvalidTask(e.to_string()))?;

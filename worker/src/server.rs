@@ -65,12 +65,24 @@ pub async fn run_worker(
         .map_err(|reason| WorkerError::Setting { name: "--coordinator".into(), reason })?;
 
     let (stop_tx, stop_rx) = watch::channel(false);
-    let membership = tokio::spawn(membership::maintain(
-        client::registry(channel),
-        settings.advertise_url.clone(),
-        state.clone(),
-        stop_rx.clone(),
-    ));
+    // A refusal for good (a protocol version mismatch) stops the worker: it could never
+    // receive a job.
+    let (refused_tx, mut refused_rx) = tokio::sync::oneshot::channel::<WorkerError>();
+    let membership = tokio::spawn({
+        let maintain = membership::maintain(
+            client::registry(channel),
+            settings.advertise_url.clone(),
+            state.clone(),
+            stop_rx.clone(),
+        );
+        async move {
+            if let Err(e) = maintain.await {
+                tracing::error!(error = %e, "the coordinator refused this worker; stopping");
+                let _ = refused_tx.send(e);
+            }
+        }
+    });
+    let refusal = std::sync::Arc::new(std::sync::Mutex::new(None));
 
     let metrics_task = metrics_listener.map(|l| {
         let state = state.clone();
@@ -94,8 +106,16 @@ pub async fn run_worker(
 
     let drain_state = state.clone();
     let drain_timeout = settings.drain_timeout;
+    let refusal_slot = refusal.clone();
     let drained = async move {
-        shutdown.await;
+        tokio::select! {
+            _ = shutdown => {}
+            refused = &mut refused_rx => {
+                if let Ok(e) = refused {
+                    *refusal_slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                }
+            }
+        }
         tracing::info!(
             running = drain_state.running(),
             "draining: refusing new jobs, finishing running ones"
@@ -121,12 +141,12 @@ pub async fn run_worker(
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), drained)
         .await?;
 
-    match tokio::time::timeout(Duration::from_secs(5), membership).await {
-        Ok(Ok(Err(e))) => return Err(e),
-        _ => {}
-    }
+    let _ = tokio::time::timeout(Duration::from_secs(5), membership).await;
     if let Some(t) = metrics_task {
         t.abort();
     }
-    Ok(())
+    match refusal.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
 }

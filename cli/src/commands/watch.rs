@@ -24,8 +24,8 @@ pub fn describe(e: &pb::RunEvent) -> String {
         |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
     match &e.kind {
         Some(Kind::Iteration(r)) => {
-            let lambda = r.lambda.clone().unwrap_or_default();
-            let t = r.timings.clone().unwrap_or_default();
+            let lambda = r.lambda.unwrap_or_default();
+            let t = r.timings.unwrap_or_default();
             format!(
                 "iteration {:>3}  cost q {:>12.4}  cost pi {:>12.4}  test {:>12.4}  kl {:>10.4}  lambda {:.3e}  {:.2}s",
                 r.iteration + 1,
