@@ -1,0 +1,58 @@
+//! TLS: a coordinator serving with a certificate signed by a test CA; a worker and a client that
+//! trust the CA work over https://, and a plaintext client is refused by the TLS port.
+
+use std::time::Duration;
+
+use cgps_proto::client::{self, ClientOptions};
+use cgps_proto::pb;
+use cgps_proto::serving;
+use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
+use cgps_tests::config;
+use cgps_tests::procs::{Coordinator, Worker, free_port};
+use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_tls_coordinator_trains_with_a_worker_and_a_client_that_trust_its_ca() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let ca_key = KeyPair::generate().expect("CA key");
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).expect("CA params");
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let ca_cert = ca_params.self_signed(&ca_key).expect("CA cert");
+    let issuer = Issuer::new(ca_params, ca_key);
+    let leaf_key = KeyPair::generate().expect("server key");
+    let leaf = CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()])
+        .expect("server params")
+        .signed_by(&leaf_key, &issuer)
+        .expect("server cert");
+    let (ca, cert, key) =
+        (dir.path().join("ca.pem"), dir.path().join("server.pem"), dir.path().join("server.key"));
+    std::fs::write(&ca, ca_cert.pem()).expect("write");
+    std::fs::write(&cert, leaf.pem()).expect("write");
+    std::fs::write(&key, leaf_key.serialize_pem()).expect("write");
+    let path = |p: &std::path::Path| p.to_str().expect("utf-8").to_string();
+
+    let port = free_port();
+    let (cert_arg, key_arg, ca_arg) = (path(&cert), path(&key), path(&ca));
+    let coordinator = Coordinator::start(
+        dir.path(),
+        &dir.path().join("data"),
+        port,
+        &["--tls-cert", &cert_arg, "--tls-key", &key_arg],
+        &[],
+    );
+    let url = format!("https://127.0.0.1:{port}");
+    let _worker = Worker::start(dir.path(), &url, 1, &["--tls-ca", &ca_arg], &[]);
+    wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
+
+    let options = ClientOptions { tls: Some(serving::client_tls(&ca).expect("CA")), token: None };
+    let mut c = client::coordinator(client::lazy_channel(&url, &options).expect("channel"));
+    submit(&mut c, "over-tls", &config("swimmer-tiny.toml")).await;
+    watch_all(&mut c, "over-tls", 0, Duration::from_secs(120)).await;
+    assert_eq!(get_run(&mut c, "over-tls").await.state(), pb::RunState::Succeeded);
+
+    let mut plain = cgps_tests::clients::coordinator(&format!("http://127.0.0.1:{port}"), None);
+    assert!(
+        plain.list_runs(pb::ListRunsRequest {}).await.is_err(),
+        "plaintext is refused by the TLS port"
+    );
+}
