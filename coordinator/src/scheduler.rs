@@ -83,30 +83,32 @@ impl Scheduler {
                 Some((idx, attempt, outcome)) = in_flight.next(), if !in_flight.is_empty() => {
                     let job = &jobs[idx];
                     match outcome {
-                        Outcome::Done(result) => {
-                            if results[idx].is_some() || result.iteration != job.iteration || result.condition != job.condition {
-                                self.metrics.results_dropped.inc();
-                                tracing::debug!(condition = job.condition, attempt, "duplicate or misrouted result dropped");
-                            } else {
-                                results[idx] = Some(*result);
-                                remaining -= 1;
+                        Outcome::Done(result) if results[idx].is_some() => {
+                            self.metrics.results_dropped.inc();
+                            tracing::debug!(condition = result.condition, attempt, "late duplicate result dropped");
+                        }
+                        Outcome::Done(result) if result.iteration != job.iteration || result.condition != job.condition => {
+                            // A result for another key is dropped, and the job still needs one.
+                            self.metrics.results_dropped.inc();
+                            let message = format!(
+                                "result for iteration {} condition {} answered the job of iteration {} condition {}",
+                                result.iteration, result.condition, job.iteration, job.condition
+                            );
+                            if let Some(e) = self.requeue(&mut queue, idx, attempt, job, message) {
+                                return Err(e);
                             }
+                        }
+                        Outcome::Done(result) => {
+                            results[idx] = Some(*result);
+                            remaining -= 1;
                         }
                         Outcome::Retry(message) => {
                             if results[idx].is_some() {
                                 continue;
                             }
-                            if attempt + 1 >= self.max_attempts {
-                                self.metrics.jobs_failed.inc();
-                                return Err(CoordinatorError::JobFailed {
-                                    iteration: job.iteration,
-                                    condition: job.condition,
-                                    message: format!("gave up after {} attempts; last: {message}", attempt + 1),
-                                });
+                            if let Some(e) = self.requeue(&mut queue, idx, attempt, job, message) {
+                                return Err(e);
                             }
-                            tracing::warn!(condition = job.condition, attempt, %message, "job attempt failed; re-dispatching");
-                            self.metrics.jobs_retried.inc();
-                            queue.push_back((idx, attempt + 1));
                         }
                         Outcome::Fatal(message) => {
                             self.metrics.jobs_failed.inc();
@@ -123,6 +125,30 @@ impl Scheduler {
             }
         }
         Ok(results.into_iter().flatten().collect())
+    }
+
+    /// Queues the next attempt of job `idx`, or gives the run's error when the job is out of
+    /// attempts.
+    fn requeue(
+        &self,
+        queue: &mut VecDeque<(usize, u32)>,
+        idx: usize,
+        attempt: u32,
+        job: &TrajectoryJob,
+        message: String,
+    ) -> Option<CoordinatorError> {
+        if attempt + 1 >= self.max_attempts {
+            self.metrics.jobs_failed.inc();
+            return Some(CoordinatorError::JobFailed {
+                iteration: job.iteration,
+                condition: job.condition,
+                message: format!("gave up after {} attempts; last: {message}", attempt + 1),
+            });
+        }
+        tracing::warn!(condition = job.condition, attempt, %message, "job attempt failed; re-dispatching");
+        self.metrics.jobs_retried.inc();
+        queue.push_back((idx, attempt + 1));
+        None
     }
 
     /// One attempt of one job on the leased worker.

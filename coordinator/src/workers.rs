@@ -60,9 +60,10 @@ impl Lease {
     /// Stops sending this worker new jobs until its next heartbeat says otherwise.
     pub fn mark_not_accepting(&self) {
         if let Some(e) = self.pool.lock().get_mut(&self.worker_id)
-            && e.generation == self.generation {
-                e.accepting = false;
-            }
+            && e.generation == self.generation
+        {
+            e.accepting = false;
+        }
         self.pool.bump();
     }
 }
@@ -191,9 +192,10 @@ impl WorkerPool {
 
     fn release(&self, worker_id: &str, generation: u64) {
         if let Some(e) = self.lock().get_mut(worker_id)
-            && e.generation == generation {
-                e.running = e.running.saturating_sub(1);
-            }
+            && e.generation == generation
+        {
+            e.running = e.running.saturating_sub(1);
+        }
         self.bump();
     }
 

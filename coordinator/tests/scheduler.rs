@@ -1,0 +1,175 @@
+//! The scheduler against real worker servers on 127.0.0.1 whose job runner is chosen per test:
+//! an application error fails the run after one attempt (no retry), a result for the wrong
+//! key is dropped and the job re-dispatched until it runs out of attempts, and a good runner's
+//! results come back one per condition, sorted.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
+
+use cgps_coordinator::CoordinatorError;
+use cgps_coordinator::metrics::Metrics;
+use cgps_coordinator::scheduler::Scheduler;
+use cgps_coordinator::workers::WorkerPool;
+use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
+use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
+use cgps_proto::client::ClientOptions;
+use cgps_worker::{JobError, JobRunner, WorkerSettings, run_worker};
+use nalgebra::{DMatrix, DVector};
+
+/// What the test runner answers.
+#[derive(Clone, Copy)]
+enum Answer {
+    Echo,
+    InvalidTask,
+    WrongIteration,
+}
+
+struct TestRunner {
+    answer: Answer,
+    calls: AtomicUsize,
+}
+
+impl JobRunner for TestRunner {
+    fn run(&self, _spec: &str, job: &TrajectoryJob) -> Result<TrajectoryResult, JobError> {
+        self.calls.fetch_add(1, Ordering::SeqCst);
+        let iteration = match self.answer {
+            Answer::InvalidTask => return Err(JobError::InvalidTask("no such robot".into())),
+            Answer::WrongIteration => job.iteration + 1,
+            Answer::Echo => job.iteration,
+        };
+        Ok(TrajectoryResult {
+            iteration,
+            condition: job.condition,
+            q: job.q.clone(),
+            samples: job.q.x_hat().iter().map(|x| vec![x.clone(); 2]).collect(),
+            rollouts: Vec::new(),
+            nominal_cost: job.condition as f64,
+            report: None,
+            timings: JobTimings::default(),
+        })
+    }
+}
+
+fn job(condition: usize) -> TrajectoryJob {
+    let (t, n, m) = (3, 2, 1);
+    let initial =
+        InitialState::new(DVector::zeros(n), DMatrix::identity(n, n) * 0.1).expect("valid");
+    let q = TrajectoryDistribution::new(TrajectoryParts {
+        x_hat: vec![DVector::from_element(n, condition as f64); t],
+        u_hat: vec![DVector::zeros(m); t],
+        big_k: vec![DMatrix::zeros(m, n); t],
+        a_cov: vec![DMatrix::identity(m, m); t],
+        s_cov: vec![DMatrix::identity(n, n) * 0.1; t],
+        initial,
+    })
+    .expect("valid q");
+    TrajectoryJob {
+        iteration: 4,
+        condition,
+        seed: 1,
+        algorithm: Algorithm::Cgps,
+        q,
+        policy: None,
+        lambda: vec![1.0; t],
+        cost_scale: 1.0,
+        inner_iterations: 1,
+        samples: 2,
+        sample_source: Default::default(),
+        traj_opt: Default::default(),
+        rollouts: 0,
+        baselines: Default::default(),
+    }
+}
+
+async fn setup(
+    answer: Answer,
+    workers: usize,
+) -> (Scheduler, Arc<TestRunner>, tokio::sync::watch::Sender<bool>) {
+    let metrics = Arc::new(Metrics::new());
+    let pool = WorkerPool::new(ClientOptions::default(), metrics.clone());
+    let runner = Arc::new(TestRunner { answer, calls: AtomicUsize::new(0) });
+    let (stop, stop_rx) = tokio::sync::watch::channel(false);
+    for w in 0..workers {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let url = format!("http://{}", listener.local_addr().expect("addr"));
+        let settings = WorkerSettings {
+            worker_id: format!("w{w}"),
+            coordinator_url: "http://127.0.0.1:9".into(),
+            advertise_url: url.clone(),
+            max_jobs: 1,
+            token: None,
+            tls_ca: None,
+            drain_timeout: Duration::from_secs(1),
+        };
+        let mut rx = stop_rx.clone();
+        tokio::spawn(run_worker(settings, listener, None, runner.clone(), async move {
+            let _ = rx.wait_for(|s| *s).await;
+        }));
+        pool.register(&format!("w{w}"), &url, 1).expect("register");
+    }
+    (
+        Scheduler { pool, metrics, job_timeout: Duration::from_secs(30), max_attempts: 3 },
+        runner,
+        stop,
+    )
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn results_come_back_one_per_condition_sorted() {
+    let (scheduler, runner, _stop) = setup(Answer::Echo, 2).await;
+    let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let jobs = (0..5).map(job).collect();
+    let results =
+        scheduler.run_jobs("r", &Arc::new("{}".into()), jobs, &mut cancel).await.expect("results");
+    assert_eq!(results.iter().map(|r| r.condition).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
+    assert_eq!(runner.calls.load(Ordering::SeqCst), 5);
+    assert_eq!(scheduler.metrics.jobs_dispatched.get(), 5);
+    assert_eq!(scheduler.metrics.jobs_retried.get(), 0);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_application_error_fails_the_run_without_a_retry() {
+    let (scheduler, runner, _stop) = setup(Answer::InvalidTask, 1).await;
+    let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let e = scheduler
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .await
+        .expect_err("fails");
+    let CoordinatorError::JobFailed { condition, message, .. } = e else {
+        panic!("not a job failure: {e}")
+    };
+    assert_eq!(condition, 0);
+    assert!(message.contains("no such robot") && message.contains("InvalidArgument"), "{message}");
+    assert_eq!(runner.calls.load(Ordering::SeqCst), 1, "not retried");
+    assert_eq!(scheduler.metrics.jobs_retried.get(), 0);
+    assert_eq!(scheduler.metrics.jobs_failed.get(), 1);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_result_for_another_key_is_dropped_and_the_job_redispatched() {
+    let (scheduler, runner, _stop) = setup(Answer::WrongIteration, 1).await;
+    let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let e = scheduler
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .await
+        .expect_err("fails");
+    assert!(e.to_string().contains("gave up after 3 attempts"), "{e}");
+    assert_eq!(runner.calls.load(Ordering::SeqCst), 3);
+    assert_eq!(scheduler.metrics.results_dropped.get(), 3);
+    assert_eq!(scheduler.metrics.jobs_retried.get(), 2);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn cancel_stops_waiting_for_workers() {
+    let (scheduler, _runner, _stop) = setup(Answer::Echo, 0).await;
+    let (cancel_tx, mut cancel) = tokio::sync::watch::channel(false);
+    let spec = Arc::new(String::from("{}"));
+    let run = scheduler.run_jobs("r", &spec, vec![job(0)], &mut cancel);
+    let canceller = async {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let _ = cancel_tx.send(true);
+    };
+    let (outcome, ()) = tokio::join!(run, canceller);
+    assert!(matches!(outcome, Err(CoordinatorError::Cancelled)), "no worker, then cancelled");
+}
