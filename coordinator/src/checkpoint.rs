@@ -99,3 +99,57 @@ pub fn read_all(data_dir: &Path) -> (Vec<Checkpoint>, Vec<CoordinatorError>) {
     found.sort_by_key(|c| c.created_unix_ms);
     (found, errors)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::{EventKind, RunEvent};
+
+    fn checkpoint(run_id: &str) -> Checkpoint {
+        Checkpoint {
+            version: CHECKPOINT_VERSION,
+            run_id: run_id.into(),
+            config_toml: "[task]\n".into(),
+            created_unix_ms: 7,
+            state: RunState::Running,
+            error: String::new(),
+            events: vec![RunEvent {
+                sequence: 0,
+                unix_ms: 7,
+                kind: EventKind::State { state: RunState::Pending, message: "submitted".into() },
+            }],
+            cgps: None,
+        }
+    }
+
+    #[test]
+    fn write_then_read_gives_the_same_checkpoint_and_leaves_no_temp_file() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        write(dir.path(), &checkpoint("a")).expect("written");
+        write(dir.path(), &Checkpoint { state: RunState::Succeeded, ..checkpoint("a") })
+            .expect("rewritten");
+        let back = read(&run_dir(dir.path(), "a").join("checkpoint.json")).expect("read");
+        assert_eq!(back.state, RunState::Succeeded);
+        assert_eq!(back.events, checkpoint("a").events);
+        assert!(!run_dir(dir.path(), "a").join("checkpoint.json.tmp").exists());
+    }
+
+    #[test]
+    fn torn_or_foreign_files_are_reported_not_loaded() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        write(dir.path(), &checkpoint("good")).expect("written");
+        let torn = run_dir(dir.path(), "torn");
+        std::fs::create_dir_all(&torn).expect("dir");
+        std::fs::write(torn.join("checkpoint.json"), b"{\"version\": 1, \"run_id\": ")
+            .expect("write");
+        let future = run_dir(dir.path(), "future");
+        std::fs::create_dir_all(&future).expect("dir");
+        let mut text = serde_json::to_value(checkpoint("future")).expect("json");
+        text["version"] = serde_json::json!(CHECKPOINT_VERSION + 1);
+        std::fs::write(future.join("checkpoint.json"), text.to_string()).expect("write");
+        let (found, errors) = read_all(dir.path());
+        assert_eq!(found.iter().map(|c| c.run_id.as_str()).collect::<Vec<_>>(), vec!["good"]);
+        assert_eq!(errors.len(), 2);
+        assert!(errors.iter().any(|e| e.to_string().contains("version")), "{errors:?}");
+    }
+}
