@@ -101,9 +101,9 @@ pub fn wait_workers(metrics: &str, n: f64, timeout: Duration) {
             && prometheus::parse(&text)
                 .map(|m| m.value("cgps_workers_alive", &[]) == Some(n))
                 .unwrap_or(false)
-            {
-                return;
-            }
+        {
+            return;
+        }
         assert!(Instant::now() < deadline, "{n} workers did not register within {timeout:?}");
         std::thread::sleep(Duration::from_millis(25));
     }

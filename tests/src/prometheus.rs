@@ -64,9 +64,10 @@ fn family_of<'a>(name: &'a str, types: &HashMap<String, String>) -> Option<&'a s
     }
     for suffix in ["_total", "_bucket", "_sum", "_count", "_created"] {
         if let Some(base) = name.strip_suffix(suffix)
-            && types.contains_key(base) {
-                return Some(base);
-            }
+            && types.contains_key(base)
+        {
+            return Some(base);
+        }
     }
     None
 }
