@@ -71,7 +71,10 @@ impl TryFrom<pb::TrajectoryDistribution> for TrajectoryDistribution {
 pub fn pack_samples(samples: &[Vec<DVector<f64>>]) -> pb::StateSamples {
     let per_step = samples.first().map_or(0, Vec::len);
     let state_dim = samples.first().and_then(|s| s.first()).map_or(0, |x| x.len());
-    let states = samples.iter().flat_map(|xs| xs.iter().flat_map(|x| x.iter().copied())).collect();
+    let mut states = Vec::with_capacity(samples.len() * per_step * state_dim);
+    for x in samples.iter().flatten() {
+        states.extend_from_slice(x.as_slice());
+    }
     pb::StateSamples {
         horizon: wire(samples.len()),
         per_step: wire(per_step),
