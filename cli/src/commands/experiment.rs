@@ -366,8 +366,15 @@ fn results_page(args: &Args, table: &[(String, PathBuf, Vec<Outcome>)]) -> Strin
          run. Costs are the mean over training conditions of the unscaled task cost.\n\n\
          Regenerate everything on this page with:\n\n",
     );
+    let mut filters = String::new();
+    for t in &args.tasks {
+        filters.push_str(&format!(" --task {t}"));
+    }
+    for m in &args.methods {
+        filters.push_str(&format!(" --method {}", m.name()));
+    }
     md.push_str(&format!(
-        "    cargo run --release -p cgps -- experiment {} --out {} --results {} --workers {}\n\n",
+        "    cargo run --release -p cgps -- experiment {} --out {} --results {} --workers {}{filters}\n\n",
         args.spec.display(),
         args.out.display(),
         args.results.display(),
