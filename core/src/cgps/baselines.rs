@@ -2,8 +2,6 @@
 //! DAGGER (Section 4.1). Both replace trajectory optimization with rollouts.
 
 use nalgebra::{DMatrix, DVector};
-use rand::Rng as _;
-use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::check;
@@ -90,15 +88,13 @@ pub fn policy_rollouts(
     rng: &mut Rng,
 ) -> Vec<Rollout> {
     let sigma = policy.sigma_diag().clone();
+    let x0_factor = sampling::gaussian_factor(condition.initial.cov());
     (0..count)
         .filter_map(|_| {
-            let x0 = draw_gaussian(condition.initial.mean(), condition.initial.cov(), rng);
+            let x0 = condition.initial.mean()
+                + &x0_factor * sampling::standard_normal(x0_factor.ncols(), rng);
             let mut controller = |_: usize, x: &DVector<f64>| {
-                let mut u = policy.mean(x);
-                for (j, s) in sigma.iter().enumerate() {
-                    u[j] += s * rng.sample::<f64, _>(StandardNormal);
-                }
-                u
+                policy.mean(x) + sigma.component_mul(&sampling::standard_normal(sigma.len(), rng))
             };
             let (states, actions) =
                 sampling::rollout(condition.dynamics, &x0, horizon, &mut controller).ok()?;
@@ -116,12 +112,15 @@ pub fn oracle_rollouts(
     count: usize,
     rng: &mut Rng,
 ) -> Vec<Rollout> {
+    let x0_factor = sampling::gaussian_factor(condition.initial.cov());
+    let a_factors: Vec<DMatrix<f64>> = q.a_cov().iter().map(sampling::gaussian_factor).collect();
     (0..count)
         .filter_map(|_| {
-            let x0 = draw_gaussian(condition.initial.mean(), condition.initial.cov(), rng);
+            let x0 = condition.initial.mean()
+                + &x0_factor * sampling::standard_normal(x0_factor.ncols(), rng);
             let mut controller = |t: usize, x: &DVector<f64>| {
-                let mean = q.action_mean(t, x);
-                draw_gaussian(&mean, &q.a_cov()[t], rng)
+                q.action_mean(t, x)
+                    + &a_factors[t] * sampling::standard_normal(a_factors[t].ncols(), rng)
             };
             let (states, actions) =
                 sampling::rollout(condition.dynamics, &x0, q.horizon(), &mut controller).ok()?;
@@ -289,17 +288,4 @@ fn build(
 
 fn total_cost(cost: &dyn Cost, states: &[DVector<f64>], actions: &[DVector<f64>]) -> f64 {
     states.iter().zip(actions).enumerate().map(|(t, (x, u))| cost.value(t, x, u)).sum()
-}
-
-/// A draw from N(mean, cov) for a PSD `cov` (through its eigendecomposition, so that a zero
-/// covariance gives the mean exactly).
-fn draw_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>, rng: &mut Rng) -> DVector<f64> {
-    if cov.iter().all(|v| *v == 0.0) {
-        return mean.clone();
-    }
-    let eig = cov.clone().symmetric_eigen();
-    let z = DVector::from_fn(mean.len(), |i, _| {
-        eig.eigenvalues[i].max(0.0).sqrt() * rng.sample::<f64, _>(StandardNormal)
-    });
-    mean + eig.eigenvectors * z
 }
