@@ -408,7 +408,12 @@ fn results_page(args: &Args, table: &[(String, PathBuf, Vec<Outcome>)]) -> Strin
             "### {task}\n\nConfig: `{}`.\n\n![{task}](results/{task}.svg)\n\n",
             config.display()
         ));
-        md.push_str(&format!("Final CGPS policy on the training conditions: ![{task} rollout](results/{task}-cgps-train.svg) (animated: [results/{task}-cgps-train-animated.svg](results/{task}-cgps-train-animated.svg))\n\n"));
+        let results_dir = args.results.parent().unwrap_or(Path::new(".")).join("results");
+        if results_dir.join(format!("{task}-cgps-train.svg")).exists() {
+            md.push_str(&format!("Last rendered CGPS policy on the training conditions: ![{task} rollout](results/{task}-cgps-train.svg) (animated: [results/{task}-cgps-train-animated.svg](results/{task}-cgps-train-animated.svg))\n\n"));
+        } else {
+            md.push_str("No CGPS policy was rendered for this task (the run ended before its first render).\n\n");
+        }
         for o in outcomes {
             if let Some(j) = &o.judgement {
                 for note in &j.notes {
