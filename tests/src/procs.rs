@@ -6,18 +6,33 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The `cgps` binary built next to this test (`target/<profile>/cgps`). `cargo test` at the
-/// workspace root builds it, because the `cgps` package has integration tests of its own.
+/// The `cgps` binary: `$CGPS_BIN`, or the one built next to this test
+/// (`target/<profile>/cgps`). `cargo test` at the workspace root builds it, because the `cgps`
+/// package has integration tests of its own; when it is missing (a single package's tests) it
+/// is built with the cargo that runs the tests. Looked up once per test process.
 pub fn cgps_bin() -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>");
-    let bin = dir.join("cgps");
-    assert!(
-        bin.exists(),
-        "{} is missing: run `cargo build --release -p cgps` (or the whole workspace test)",
-        bin.display()
-    );
-    bin
+    static BIN: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BIN.get_or_init(|| {
+        if let Some(bin) = std::env::var_os("CGPS_BIN") {
+            return PathBuf::from(bin);
+        }
+        let exe = std::env::current_exe().expect("test executable path");
+        let dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>");
+        let bin = dir.join(format!("cgps{}", std::env::consts::EXE_SUFFIX));
+        if !bin.exists() {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+            let status = Command::new(cargo)
+                .args(["build", "--release", "-p", "cgps", "--locked"])
+                .current_dir(repo)
+                .status()
+                .expect("running cargo build for the cgps binary");
+            assert!(status.success(), "cargo build --release -p cgps failed");
+        }
+        assert!(bin.exists(), "no cgps binary at {}", bin.display());
+        bin
+    })
+    .clone()
 }
 
 /// A port free on 127.0.0.1 right now (bound and released), for processes that must keep

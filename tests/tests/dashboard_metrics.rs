@@ -17,33 +17,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use cgps_tests::procs::cgps_bin;
+
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
-
-/// The release `cgps` binary: `$CGPS_BIN`, or `<target>/release/cgps` beside this test's
-/// `deps/` directory, built with the running cargo when missing.
-fn cgps_bin() -> PathBuf {
-    if let Some(bin) = std::env::var_os("CGPS_BIN") {
-        return PathBuf::from(bin);
-    }
-    let exe = std::env::current_exe().expect("test executable path");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("test executable lives in <target>/<profile>/deps");
-    let bin = profile_dir.join(format!("cgps{}", std::env::consts::EXE_SUFFIX));
-    if !bin.exists() {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--release", "-p", "cgps", "--locked"])
-            .current_dir(repo())
-            .status()
-            .expect("running cargo build for the cgps binary");
-        assert!(status.success(), "cargo build --release -p cgps failed");
-    }
-    assert!(bin.exists(), "no cgps binary at {}", bin.display());
-    bin
 }
 
 fn free_port() -> u16 {

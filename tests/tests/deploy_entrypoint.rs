@@ -19,8 +19,9 @@ use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
+
+use cgps_tests::procs::cgps_bin;
 
 // ------------------------------------------------------------------------------------------
 // Paths and the binary
@@ -34,35 +35,6 @@ fn repo() -> PathBuf {
 fn deploy_file(rel: &str) -> String {
     let path = repo().join("deploy").join(rel);
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
-}
-
-/// The release `cgps` binary: `$CGPS_BIN`, or `<target>/release/cgps` next to this test's
-/// `deps/` directory. When it is missing it is built with the cargo that runs the tests, so
-/// `cargo test -p cgps-tests --release` works on a fresh checkout too.
-fn cgps_bin() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Some(bin) = std::env::var_os("CGPS_BIN") {
-            return PathBuf::from(bin);
-        }
-        let exe = std::env::current_exe().expect("test executable path");
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("test executable lives in <target>/<profile>/deps");
-        let bin = profile_dir.join(format!("cgps{}", std::env::consts::EXE_SUFFIX));
-        if !bin.exists() {
-            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-            let status = Command::new(cargo)
-                .args(["build", "--release", "-p", "cgps", "--locked"])
-                .current_dir(repo())
-                .status()
-                .expect("running cargo build for the cgps binary");
-            assert!(status.success(), "cargo build --release -p cgps failed");
-        }
-        assert!(bin.exists(), "no cgps binary at {}", bin.display());
-        bin
-    })
 }
 
 /// A scratch directory removed on drop (std only: this crate has no tempfile).

@@ -15,7 +15,7 @@ use cgps_core::problem::{Problem, Split};
 use cgps_core::sampling::rollout;
 use serde::Deserialize;
 
-use crate::run_dir::cost_plot;
+use crate::run_dir::{cost_plot, mean};
 
 /// Run a method × task grid and write Figure-1-style plots and a results page.
 ///
@@ -349,10 +349,6 @@ fn copy_render(run: &Path, results: &Path, task: &str) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 fn results_page(args: &Args, table: &[(String, PathBuf, Vec<Outcome>)]) -> String {
