@@ -7,7 +7,7 @@
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
 
 use super::mlp::GaussianMlpPolicy;
-use super::softplus::softplus_and_slope;
+use super::softplus::softplus_layer;
 
 /// Scratch buffers for a batch of up to `capacity` samples of one architecture.
 #[derive(Debug, Clone)]
@@ -56,12 +56,7 @@ impl BatchPass {
             rest[0].columns_mut(0, cols).gemm(1.0, &layer.weight, &input, 0.0);
             let a = &mut rest[0].as_mut_slice()[..w * cols];
             let s = &mut self.slope[l].as_mut_slice()[..w * cols];
-            let b = layer.bias.as_slice();
-            for (a_col, s_col) in a.chunks_exact_mut(w).zip(s.chunks_exact_mut(w)) {
-                for ((a, s), b) in a_col.iter_mut().zip(s_col.iter_mut()).zip(b) {
-                    (*a, *s) = softplus_and_slope(*a + b);
-                }
-            }
+            softplus_layer(a, s, layer.bias.as_slice());
         }
         let last = &layers[hidden];
         let m = last.weight.nrows();

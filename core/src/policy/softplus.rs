@@ -14,9 +14,16 @@ pub fn sigmoid(z: f64) -> f64 {
 }
 
 /// `(softplus(z), sigmoid(z))` sharing one exponential; the hot loop of the batched pass.
-#[inline]
+///
+/// Always inlined, so that [`softplus_layer`] compiles it with the vector width of the CPU.
+#[inline(always)]
 pub fn softplus_and_slope(z: f64) -> (f64, f64) {
-    let e = exp_nonpositive(-z.abs());
+    softplus_from_exp(z, exp_nonpositive(-z.abs()))
+}
+
+/// `(softplus(z), sigmoid(z))` given e = e^{−|z|}.
+#[inline(always)]
+fn softplus_from_exp(z: f64, e: f64) -> (f64, f64) {
     // One division serves both 1/(1 + e) (the slope) and 1/(2 + f) (inside log1p).
     let (f, offset) = log1p_reduce(e);
     let (one_e, two_f) = (1.0 + e, 2.0 + f);
@@ -25,6 +32,59 @@ pub fn softplus_and_slope(z: f64) -> (f64, f64) {
     let s = if z >= 0.0 { 1.0 } else { e } * (two_f * r);
     (a, s)
 }
+
+/// The activation of one hidden layer over a batch: with z = `act` + b (b added to every
+/// column of the column-major `width × cols` block, width = `bias.len()`), `act` ← softplus(z)
+/// and `slope` ← sigmoid(z).
+///
+/// This loop is most of the policy fit's time. `pulp` runs it in a copy compiled for the
+/// widest vector instructions the CPU has (AVX-512 or AVX2, detected at run time; plain SSE2
+/// otherwise). Every element goes through the same IEEE operations in the same order (no
+/// fused multiply–adds are formed), so the result is bitwise the same on every path and
+/// equal to [`softplus_and_slope`] element by element.
+pub(crate) fn softplus_layer(act: &mut [f64], slope: &mut [f64], bias: &[f64]) {
+    pulp::Arch::new().dispatch(SoftplusLayer { act, slope, bias });
+}
+
+/// The arguments of [`softplus_layer`], as the operation `pulp` compiles once per target.
+struct SoftplusLayer<'a> {
+    act: &'a mut [f64],
+    slope: &'a mut [f64],
+    bias: &'a [f64],
+}
+
+impl pulp::WithSimd for SoftplusLayer<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let width = self.bias.len();
+        for a_col in self.act.chunks_exact_mut(width) {
+            for (a, b) in a_col.iter_mut().zip(self.bias) {
+                *a += b;
+            }
+        }
+        // Flat loops rather than one per column: a width that is not a multiple of the vector
+        // length would leave a scalar remainder in every column. Two passes over blocks that
+        // stay in L1, the exponential and then the rest, because one pass is one long
+        // dependency chain per vector (exp, division, log series) of which the core keeps
+        // too few in flight.
+        let mut e = [0.0; SOFTPLUS_BLOCK];
+        let blocks = self.act.chunks_mut(SOFTPLUS_BLOCK).zip(self.slope.chunks_mut(SOFTPLUS_BLOCK));
+        for (a_blk, s_blk) in blocks {
+            let e = &mut e[..a_blk.len()];
+            for (e, a) in e.iter_mut().zip(a_blk.iter()) {
+                *e = exp_nonpositive(-a.abs());
+            }
+            for ((a, s), &e) in a_blk.iter_mut().zip(s_blk.iter_mut()).zip(e.iter()) {
+                (*a, *s) = softplus_from_exp(*a, e);
+            }
+        }
+    }
+}
+
+/// Elements per block of [`softplus_layer`]'s two passes (4 KiB of e^{−|z|} on the stack).
+const SOFTPLUS_BLOCK: usize = 512;
 
 /// 1/n!, n = 0..=13: the Taylor coefficients of e^r.
 const EXP_SERIES: [f64; 14] = [
@@ -51,7 +111,7 @@ const EXP_SERIES: [f64; 14] = [
 /// r is exact; e^r by its Taylor series to r¹³ (truncation below 5e-18 relative); 2^k built
 /// from the exponent bits. Below x = −708 (where 2^k would be subnormal) the result is 0,
 /// which is e^x to within 4e-308.
-#[inline]
+#[inline(always)]
 pub fn exp_nonpositive(x: f64) -> f64 {
     const LOG2_E: f64 = std::f64::consts::LOG2_E;
     const LN2_HI: f64 = 6.931_471_803_691_238e-1;
@@ -63,10 +123,7 @@ pub fn exp_nonpositive(x: f64) -> f64 {
     let t = clamped * LOG2_E + ROUND;
     let k = t - ROUND;
     let r = (clamped - k * LN2_HI) - k * LN2_LO;
-    let mut p = EXP_SERIES[13];
-    for &c in EXP_SERIES[..13].iter().rev() {
-        p = p * r + c;
-    }
+    let p = exp_series(r);
     let k_bits = t.to_bits().wrapping_sub(ROUND.to_bits());
     let scale = f64::from_bits(k_bits.wrapping_add(1023) << 52);
     let y = p * scale;
@@ -103,7 +160,7 @@ pub fn ln_1p_unit(e: f64) -> f64 {
 }
 
 /// The range reduction of [`ln_1p_unit`]: log(1 + e) = offset + log(1 + f), |f| ≤ √2 − 1.
-#[inline]
+#[inline(always)]
 fn log1p_reduce(e: f64) -> (f64, f64) {
     let upper = e > std::f64::consts::SQRT_2 - 1.0;
     let f = if upper { (e - 1.0) * 0.5 } else { e };
@@ -111,12 +168,43 @@ fn log1p_reduce(e: f64) -> (f64, f64) {
 }
 
 /// log(1 + f) = 2 atanh(s) for s = f/(2 + f), |s| ≤ 0.172.
-#[inline]
+///
+/// With u = s²: 2 s (1 + u (1/3 + u R(u))), where R holds the terms from u² on. The two
+/// leading steps are Horner's (they fix the rounding of the result); R, whose rounding is
+/// scaled down by u² ≤ 9e-4, is evaluated by Estrin's scheme (powers u², u⁴, u⁸), so the
+/// dependency chain is about half as long as Horner's over all eleven terms and the vector
+/// units are not left waiting.
+#[inline(always)]
 fn log1p_series(s: f64) -> f64 {
+    let c = &ATANH_SERIES;
     let u = s * s;
-    let mut p = ATANH_SERIES[10];
-    for &c in ATANH_SERIES[..10].iter().rev() {
-        p = p * u + c;
-    }
-    2.0 * s * p
+    let (u2, u4) = (u * u, (u * u) * (u * u));
+    let u8 = u4 * u4;
+    let q0 = c[2] + c[3] * u;
+    let q1 = c[4] + c[5] * u;
+    let q2 = c[6] + c[7] * u;
+    let q3 = c[8] + c[9] * u;
+    let low = (q0 + q1 * u2) + (q2 + q3 * u2) * u4;
+    let tail = low + c[10] * u8;
+    2.0 * s * (c[0] + u * (c[1] + u * tail))
+}
+
+/// e^r for |r| ≤ ln 2 / 2 by its Taylor series to r¹³: 1 + r (1 + r (1/2 + r T(r))), where T
+/// holds the terms from r³ on. As in [`log1p_series`], the leading steps are Horner's and T
+/// (its rounding scaled down by |r|³ ≤ 0.042) is evaluated by Estrin's scheme.
+#[inline(always)]
+fn exp_series(r: f64) -> f64 {
+    let c = &EXP_SERIES;
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let q0 = c[3] + c[4] * r;
+    let q1 = c[5] + c[6] * r;
+    let q2 = c[7] + c[8] * r;
+    let q3 = c[9] + c[10] * r;
+    let q4 = c[11] + c[12] * r;
+    let low = (q0 + q1 * r2) + (q2 + q3 * r2) * r4;
+    let high = q4 + c[13] * r2;
+    let tail = low + high * r8;
+    c[0] + r * (c[1] + r * (c[2] + r * tail))
 }
