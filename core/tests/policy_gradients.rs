@@ -50,7 +50,9 @@ fn data(p: &GaussianMlpPolicy, states: DMatrix<f64>, seed: u64) -> FitData {
 #[test]
 fn parameter_gradient_matches_finite_differences_at_several_architectures() {
     for (k, (hidden, m)) in
-        [(vec![3], 2), (vec![10], 6), (vec![7, 5], 2), (vec![4, 6, 3], 6)].into_iter().enumerate()
+        [(vec![3], 2), (vec![10], 6), (vec![7, 5], 2), (vec![4, 6, 3], 6), (vec![9], 11)]
+            .into_iter()
+            .enumerate()
     {
         let (p, states) = policy(&hidden, m, k as u64);
         let d = data(&p, states, k as u64);

@@ -5,6 +5,7 @@
 //! | `params.rs` | [`FitParams`], [`FitReport`] |
 //! | `data.rs` | [`FitData`], [`FitGroup`]: samples, targets K_t x_ti + k_t, weights λ_t A_t⁻¹ |
 //! | `objective.rs` | the chunked weighted least-squares loss and gradient (rayon, deterministic) |
+//! | `output.rs` | the output layer fused with the weighted residuals and their backward pass |
 //! | `sigma.rs` | [`closed_form_sigma`], the optimal diagonal Σπ |
 //!
 //! [`fit_policy`] fits the mean by L-BFGS (argmin's `LBFGS` with a Moré–Thuente line search
@@ -12,6 +13,7 @@
 
 mod data;
 mod objective;
+mod output;
 mod params;
 mod sigma;
 

@@ -12,6 +12,7 @@ use nalgebra::DMatrix;
 use rayon::prelude::*;
 
 use super::data::FitData;
+use super::output::{ChunkRef, OutputLayer, output_pass, padded, padded_targets, padded_weight};
 use crate::policy::{BatchPass, GaussianMlpPolicy};
 
 /// Samples per chunk: large enough for efficient matrix products, small enough that a chunk's
@@ -22,7 +23,8 @@ pub(crate) const CHUNK: usize = 1024;
 struct Chunk {
     /// Normalized network inputs, d × c.
     x: DMatrix<f64>,
-    /// Targets y_i, m × c, column-major.
+    /// Targets y_i, m × c, column-major, each padded to whole vectors
+    /// ([`super::output::padded_targets`]).
     target: Vec<f64>,
     /// The group of every sample of the chunk.
     group: Vec<usize>,
@@ -49,7 +51,7 @@ struct State {
 /// hence the mutex around the mutable state; it is never contended (one solver thread).
 pub(crate) struct Objective {
     chunks: Vec<Chunk>,
-    /// W_g = λ_g A_g⁻¹ (m×m, column-major) per group.
+    /// W_g = λ_g A_g⁻¹ per group, in the padded layout of [`super::output::padded_weight`].
     weights: Vec<Vec<f64>>,
     /// 1/N.
     inv_n: f64,
@@ -76,7 +78,8 @@ impl Objective {
             .map(|start| {
                 let c = CHUNK.min(count - start);
                 let rows = data.states.rows(start, c).into_owned();
-                let target = data.targets.rows(start, c).transpose().as_slice().to_vec();
+                let target = data.targets.rows(start, c).transpose();
+                let target = padded_targets(target.as_slice(), m, padded(m));
                 let group = data.group_of_sample[start..start + c].to_vec();
                 Chunk { x: policy.normalized_inputs(&rows), target, group }
             })
@@ -85,7 +88,7 @@ impl Objective {
             .groups
             .iter()
             .zip(lambdas)
-            .map(|(g, &lambda)| (&g.a_inv * lambda).as_slice().to_vec())
+            .map(|(g, &lambda)| padded_weight(&(&g.a_inv * lambda), padded(m)))
             .collect();
         let num_params = policy.num_params();
         let mut is_weight = Vec::with_capacity(num_params);
@@ -129,14 +132,15 @@ impl Objective {
         }
         state.policy.set_params_slice(theta);
         let policy = &state.policy;
+        let output = OutputLayer::new(policy);
         state.outs.par_iter_mut().zip(self.chunks.par_iter()).for_each(|(out, chunk)| {
             let index = rayon::current_thread_index().unwrap_or(0);
             match self.passes.get(index).map(|p| p.lock()) {
-                Some(Ok(mut pass)) => self.chunk_pass(policy, chunk, &mut pass, out),
+                Some(Ok(mut pass)) => self.chunk_pass(policy, &output, chunk, &mut pass, out),
                 // Outside the pool the objective was built in: a private buffer.
                 _ => {
                     let mut pass = BatchPass::new(policy, chunk.x.ncols());
-                    self.chunk_pass(policy, chunk, &mut pass, out);
+                    self.chunk_pass(policy, &output, chunk, &mut pass, out);
                 }
             }
         });
@@ -163,34 +167,23 @@ impl Objective {
     fn chunk_pass(
         &self,
         policy: &GaussianMlpPolicy,
+        output: &OutputLayer,
         chunk: &Chunk,
         pass: &mut BatchPass,
         out: &mut ChunkOut,
     ) {
-        pass.forward(policy, &chunk.x);
-        let (mu, d_mu) = pass.out_and_d_out();
-        let m = policy.sigma_diag().len();
-        let mut r = vec![0.0; m];
-        let mut loss = 0.0;
-        for (j, &g) in chunk.group.iter().enumerate() {
-            let w = &self.weights[g];
-            let (y, t) = (&mu[j * m..(j + 1) * m], &chunk.target[j * m..(j + 1) * m]);
-            for i in 0..m {
-                r[i] = t[i] - y[i];
-            }
-            let d = &mut d_mu[j * m..(j + 1) * m];
-            for i in 0..m {
-                // (W r)_i; W is symmetric, column-major.
-                let mut wr = 0.0;
-                for k in 0..m {
-                    wr += w[i + k * m] * r[k];
-                }
-                loss += 0.5 * r[i] * wr;
-                d[i] = -wr * self.inv_n;
-            }
-        }
-        out.loss = loss * self.inv_n;
-        pass.backward(policy, &chunk.x, &mut out.grad);
+        pass.forward_hidden(policy, &chunk.x);
+        let chunk_ref = ChunkRef {
+            target: &chunk.target,
+            group: &chunk.group,
+            weights: &self.weights,
+            inv_n: self.inv_n,
+        };
+        let last = &policy.layers[policy.layers.len() - 1];
+        let offset = out.grad.len() - last.weight.len() - last.bias.len();
+        let (grad_w, grad_b) = out.grad[offset..].split_at_mut(last.weight.len());
+        out.loss = output_pass(output, &chunk_ref, pass.last_hidden(), grad_w, grad_b);
+        pass.backward_hidden(policy, &chunk.x, &mut out.grad);
     }
 }
 

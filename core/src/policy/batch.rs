@@ -1,8 +1,10 @@
-//! The batched forward and backward pass of the MLP mean, one column per sample.
+//! The batched forward and backward pass of the MLP's hidden layers, one column per sample.
 //!
-//! Every layer is one matrix–matrix product over the whole batch (nalgebra's `gemm`, which
-//! hands f64 products to `matrixmultiply`). The buffers are allocated once for a capacity and
-//! reused for every evaluation of the fit objective; a smaller batch uses their first columns.
+//! Every hidden layer is one matrix–matrix product over the whole batch (nalgebra's `gemm`,
+//! which hands f64 products to `matrixmultiply`) followed by the vectorized softplus. The
+//! output layer is left to the caller, which fuses it with its loss (the fit's weighted
+//! residuals, `fit/output.rs`). The buffers are allocated once for a capacity and reused for
+//! every evaluation of the fit objective; a smaller batch uses their first columns.
 
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
 
@@ -19,10 +21,17 @@ pub(crate) struct BatchPass {
     slope: Vec<DMatrix<f64>>,
     /// Per hidden layer l: ∂loss/∂z_l.
     delta: Vec<DMatrix<f64>>,
-    /// μπ, m × capacity.
-    out: DMatrix<f64>,
-    /// ∂loss/∂μπ, m × capacity, filled by the caller before [`Self::backward`].
-    d_out: DMatrix<f64>,
+}
+
+/// The last hidden layer of a forward pass, as [`BatchPass::last_hidden`] lends it: every
+/// slice is width × cols, column-major (sample j at `[j*width .. (j+1)*width]`).
+pub(crate) struct LastHidden<'a> {
+    /// a = softplus(z).
+    pub(crate) act: &'a [f64],
+    /// softplus'(z).
+    pub(crate) slope: &'a [f64],
+    /// ∂loss/∂z, for the caller to fill before [`BatchPass::backward_hidden`].
+    pub(crate) delta: &'a mut [f64],
 }
 
 impl BatchPass {
@@ -30,25 +39,17 @@ impl BatchPass {
     pub(crate) fn new(policy: &GaussianMlpPolicy, capacity: usize) -> Self {
         let widths = policy.widths();
         let hidden = &widths[1..widths.len() - 1];
-        let m = widths[widths.len() - 1];
         let bufs = || hidden.iter().map(|&w| DMatrix::zeros(w, capacity)).collect::<Vec<_>>();
-        Self {
-            cols: 0,
-            act: bufs(),
-            slope: bufs(),
-            delta: bufs(),
-            out: DMatrix::zeros(m, capacity),
-            d_out: DMatrix::zeros(m, capacity),
-        }
+        Self { cols: 0, act: bufs(), slope: bufs(), delta: bufs() }
     }
 
-    /// The forward pass for the normalized inputs `x` (d × cols, cols ≤ capacity).
-    pub(crate) fn forward(&mut self, policy: &GaussianMlpPolicy, x: &DMatrix<f64>) {
+    /// The forward pass of the hidden layers for the normalized inputs `x` (d × cols,
+    /// cols ≤ capacity).
+    pub(crate) fn forward_hidden(&mut self, policy: &GaussianMlpPolicy, x: &DMatrix<f64>) {
         let cols = x.ncols();
         self.cols = cols;
         let layers = &policy.layers;
-        let hidden = layers.len() - 1;
-        for l in 0..hidden {
+        for l in 0..layers.len() - 1 {
             let (done, rest) = self.act.split_at_mut(l);
             let input = if l == 0 { x.columns(0, cols) } else { done[l - 1].columns(0, cols) };
             let layer = &layers[l];
@@ -58,32 +59,24 @@ impl BatchPass {
             let s = &mut self.slope[l].as_mut_slice()[..w * cols];
             softplus_layer(a, s, layer.bias.as_slice());
         }
-        let last = &layers[hidden];
-        let m = last.weight.nrows();
-        self.out.columns_mut(0, cols).gemm(
-            1.0,
-            &last.weight,
-            &self.act[hidden - 1].columns(0, cols),
-            0.0,
-        );
-        let b = last.bias.as_slice();
-        for col in self.out.as_mut_slice()[..m * cols].chunks_exact_mut(m) {
-            for i in 0..m {
-                col[i] += b[i];
-            }
+    }
+
+    /// The last hidden layer of the last forward pass, with its ∂loss/∂z buffer.
+    pub(crate) fn last_hidden(&mut self) -> LastHidden<'_> {
+        let l = self.act.len() - 1;
+        let len = self.act[l].nrows() * self.cols;
+        LastHidden {
+            act: &self.act[l].as_slice()[..len],
+            slope: &self.slope[l].as_slice()[..len],
+            delta: &mut self.delta[l].as_mut_slice()[..len],
         }
     }
 
-    /// μπ of the last forward pass and the ∂loss/∂μπ buffer to fill, both m × cols
-    /// column-major (sample j at `[j*m .. (j+1)*m]`).
-    pub(crate) fn out_and_d_out(&mut self) -> (&[f64], &mut [f64]) {
-        let len = self.out.nrows() * self.cols;
-        (&self.out.as_slice()[..len], &mut self.d_out.as_mut_slice()[..len])
-    }
-
-    /// Back-propagates the filled ∂loss/∂μπ through the last forward pass (same `x`) and
-    /// writes ∂loss/∂θ into `grad` (layout of [`GaussianMlpPolicy::params`], overwritten).
-    pub(crate) fn backward(
+    /// Back-propagates the filled ∂loss/∂z of the last hidden layer through the hidden layers
+    /// of the last forward pass (same `x`) and writes their part of ∂loss/∂θ into `grad`
+    /// (layout of [`GaussianMlpPolicy::params`]; the output layer's entries are left as
+    /// they are).
+    pub(crate) fn backward_hidden(
         &mut self,
         policy: &GaussianMlpPolicy,
         x: &DMatrix<f64>,
@@ -91,17 +84,13 @@ impl BatchPass {
     ) {
         let cols = self.cols;
         let layers = &policy.layers;
-        let last = layers.len() - 1;
         let mut offsets = Vec::with_capacity(layers.len());
         let mut off = 0;
         for layer in layers {
             offsets.push(off);
             off += layer.weight.len() + layer.bias.len();
         }
-        affine_gradient(&self.d_out, &self.act[last - 1], cols, &mut grad[offsets[last]..]);
-        gemm_wt(&mut self.delta[last - 1], &layers[last].weight, &self.d_out, cols);
-        mul_slope(&mut self.delta[last - 1], &self.slope[last - 1], cols);
-        for l in (0..last).rev() {
+        for l in (0..layers.len() - 1).rev() {
             let (below, here) = self.delta.split_at_mut(l);
             let input = if l == 0 { x } else { &self.act[l - 1] };
             affine_gradient(&here[0], input, cols, &mut grad[offsets[l]..]);

@@ -8,7 +8,7 @@
 //! | `batch.rs` | the batched forward/backward pass used by the fit |
 //! | `format.rs` | the versioned save format, [`POLICY_FORMAT`] version [`POLICY_FORMAT_VERSION`] |
 
-mod batch;
+pub(crate) mod batch;
 mod config;
 mod format;
 mod mlp;
