@@ -25,9 +25,23 @@ pub enum FdMethod {
     /// (f(z + h e_i) − f(z − h e_i)) / 2h: 2(n + m) + 1 steps per time step, error O(h²).
     /// The default, because simulators with contacts and drag are only piecewise smooth and the
     /// forward formula's O(h) bias shows up in the covariance pass.
+    ///
+    /// Where z sits on a jump of f (a simulator switching branch inside a step, e.g. a contact
+    /// starting, or a physics engine's energy guard choosing another solve), one of
+    /// f(z ± h e_i) lies across it and the central quotient is the jump divided by 2h, an
+    /// arbitrarily large slope that is no derivative at all. The two one-sided quotients
+    /// (f(z + h) − f(z)) / h and (f(z) − f(z − h)) / h are available for free and then
+    /// disagree by more than [`JUMP_RATIO`] of their size (on smooth f they differ by O(h));
+    /// the column is then the one-sided quotient of smaller max-norm, the derivative on the
+    /// side of z that holds no jump.
     #[default]
     Central,
 }
+
+/// The relative disagreement ‖d₊ − d₋‖∞ > `JUMP_RATIO` · max(‖d₊‖∞, ‖d₋‖∞) of the one-sided
+/// quotients at which [`FdMethod::Central`] treats a column as straddling a jump. On a smooth
+/// f the two differ by about h·|f''|, many orders of magnitude below this.
+pub const JUMP_RATIO: f64 = 0.5;
 
 /// Finite-difference settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -189,9 +203,10 @@ fn finite_differences(
         let column = match params.method {
             FdMethod::Forward => (plus - f0) / h,
             FdMethod::Central => {
-                set(&mut xp, &mut up, z - h);
+                let below = z - h;
+                set(&mut xp, &mut up, below);
                 let minus = step_checked(dynamics, t, &xp, &up)?;
-                (plus - minus) / (2.0 * h)
+                central_or_one_sided(f0, &plus, &minus, h, z - below)
             }
         };
         set(&mut xp, &mut up, z);
@@ -214,4 +229,24 @@ pub fn expand_cost(
     let terms: Vec<_> =
         (0..x.len()).into_par_iter().map(|t| cost.derivatives(t, &x[t], &u[t])).collect();
     QuadraticCost::new(terms)
+}
+
+/// The central quotient (plus − minus) / 2h, or the smaller one-sided quotient when the two
+/// disagree as at a jump of f (see [`FdMethod::Central`]). `h_plus` and `h_minus` are the
+/// steps really taken above and below z.
+fn central_or_one_sided(
+    f0: &DVector<f64>,
+    plus: &DVector<f64>,
+    minus: &DVector<f64>,
+    h_plus: f64,
+    h_minus: f64,
+) -> DVector<f64> {
+    let forward = (plus - f0) / h_plus;
+    let backward = (f0 - minus) / h_minus;
+    let size = forward.amax().max(backward.amax());
+    if (&forward - &backward).amax() > JUMP_RATIO * size {
+        if forward.amax() <= backward.amax() { forward } else { backward }
+    } else {
+        (plus - minus) / (2.0 * h_plus)
+    }
 }

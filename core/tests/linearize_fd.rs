@@ -107,6 +107,62 @@ fn analytic_jacobians_are_used_and_offset_is_absolute() {
     }
 }
 
+/// x' = (x0² + 3 u0 + jump·[x0 + u0 > s], x1) with the switch surface s placed exactly at the
+/// nominal (as a physics engine's branch can be when an optimizer has pushed the trajectory
+/// onto it): the smooth part's Jacobian is [[2 x0, 0], [0, 1]] and f_u = [3, 0].
+struct Switching {
+    surface: f64,
+    jump: f64,
+}
+
+impl Dynamics for Switching {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn step(
+        &self,
+        _t: usize,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> cgps_core::error::Result<DVector<f64>> {
+        let switched = if x[0] + u[0] > self.surface { self.jump } else { 0.0 };
+        Ok(DVector::from_vec(vec![x[0] * x[0] + 3.0 * u[0] + switched, x[1]]))
+    }
+}
+
+#[test]
+fn central_differences_take_the_smooth_side_of_a_jump_at_the_nominal() {
+    let (x0, u0) = (0.7, 0.2);
+    let x = vec![DVector::from_vec(vec![x0, -0.4]); 2];
+    let u = vec![DVector::from_vec(vec![u0]); 2];
+    let expected_fx = DMatrix::from_row_slice(2, 2, &[2.0 * x0, 0.0, 0.0, 1.0]);
+    let expected_fu = DMatrix::from_row_slice(2, 1, &[3.0, 0.0]);
+    for jump in [0.116, -0.116, 5.0] {
+        // The nominal sits exactly on the surface: every +h perturbation crosses it.
+        let system = Switching { surface: x0 + u0, jump };
+        for epsilon in [1e-4, 1e-5, 1e-6] {
+            let fd = FdParams { method: FdMethod::Central, epsilon };
+            let lin = linearize::linearize(&system, &x, &u, &fd, &DMatrix::zeros(2, 2))
+                .expect("linearization succeeds");
+            // The plain central quotient would be jump / 2h here, up to 2.5e6.
+            let err_x = (&lin.f_x()[0] - &expected_fx).amax();
+            let err_u = (&lin.f_u()[0] - &expected_fu).amax();
+            assert!(
+                err_x < 10.0 * epsilon && err_u < 10.0 * epsilon,
+                "jump {jump} eps {epsilon}: f_x err {err_x}, f_u err {err_u}"
+            );
+        }
+    }
+    // Away from the surface nothing changes: the result is the central quotient, O(h²).
+    let far = Switching { surface: 10.0, jump: 1.0 };
+    let fd = FdParams { method: FdMethod::Central, epsilon: 1e-5 };
+    let lin = linearize::linearize(&far, &x, &u, &fd, &DMatrix::zeros(2, 2)).expect("linearizes");
+    assert!((&lin.f_x()[0] - &expected_fx).amax() < 1e-9);
+}
+
 #[test]
 fn linearization_is_bitwise_identical_for_any_thread_count() {
     let coupled = Coupled { dt: 0.1 };
