@@ -166,14 +166,14 @@ impl Articulation {
         mb.armature_mut().rows_mut(0, 3).fill(0.0);
         let mut this = Self {
             model,
-            template: WorldTemplate::new(World::new(gravity, dt, 1)),
+            template: WorldTemplate::new(World::new(gravity, dt, 1), None),
             links,
             joints,
             link_ids,
             dof_index,
         };
         this.settle(&mut world)?;
-        this.template = WorldTemplate::new(world);
+        this.template = WorldTemplate::new(world, this.joints.first().copied());
         Ok(this)
     }
 

@@ -82,11 +82,55 @@ impl World {
     }
 }
 
+impl World {
+    /// Makes this world (a scratch copy of `template` that may have stepped since) equal to
+    /// `template` again, for everything a step can read.
+    ///
+    /// Every part is cloned anew except the multibody `multibody` (the robot), whose joints
+    /// alone are copied back in place. A multibody's state is its joints' coordinates and
+    /// rotations and its generalized velocities; everything else in it (link poses and
+    /// shifts, Jacobians, mass matrices and their factorizations, accelerations, solver ids)
+    /// is recomputed from those by the forward kinematics of the state write and by each
+    /// step before it is read, and the velocities are all overwritten by the state write. So
+    /// the step that follows sees the template's multibody exactly, while the dozens of
+    /// matrices it owns keep their allocations (its clone and drop were the largest part of
+    /// the template copy). The Markov tests compare this path bitwise with a brand-new copy.
+    fn reset_from(&mut self, template: &World, multibody: Option<MultibodyJointHandle>) {
+        let in_place = multibody.and_then(|h| {
+            let (from, _) = template.multibody_joints.get(h)?;
+            let (to, _) = self.multibody_joints.get_mut(h)?;
+            if from.num_links() != to.num_links() {
+                return None;
+            }
+            for (l, link) in from.links().enumerate() {
+                to.link_mut(l)?.joint = link.joint.clone();
+            }
+            to.generalized_velocity_mut().copy_from(&from.generalized_velocity());
+            Some(())
+        });
+        if in_place.is_none() {
+            self.multibody_joints = template.multibody_joints.clone();
+        }
+        self.params = template.params;
+        self.gravity = template.gravity;
+        self.islands = template.islands.clone();
+        self.broad_phase = template.broad_phase.clone();
+        self.narrow_phase = template.narrow_phase.clone();
+        self.bodies = template.bodies.clone();
+        self.colliders = template.colliders.clone();
+        self.impulse_joints = template.impulse_joints.clone();
+        self.soft_bodies = template.soft_bodies.clone();
+        self.ccd = template.ccd.clone();
+    }
+}
+
 /// A world that has never stepped, from which every step starts.
 pub(crate) struct WorldTemplate {
     /// Identifies this template in the per-thread caches.
     id: u64,
     world: World,
+    /// The robot's multibody, reset in place by [`World::reset_from`].
+    multibody: Option<MultibodyJointHandle>,
 }
 
 static NEXT_TEMPLATE_ID: AtomicU64 = AtomicU64::new(1);
@@ -106,9 +150,9 @@ thread_local! {
 }
 
 impl WorldTemplate {
-    /// Freezes `world` as a template.
-    pub fn new(world: World) -> Self {
-        Self { id: NEXT_TEMPLATE_ID.fetch_add(1, Ordering::Relaxed), world }
+    /// Freezes `world` as a template; `multibody` is the robot's multibody in it, if any.
+    pub fn new(world: World, multibody: Option<MultibodyJointHandle>) -> Self {
+        Self { id: NEXT_TEMPLATE_ID.fetch_add(1, Ordering::Relaxed), world, multibody }
     }
 
     /// Runs `f` on this thread's scratch world after resetting it to the template.
@@ -117,7 +161,7 @@ impl WorldTemplate {
             let mut cache = cell.borrow_mut();
             let pos = match cache.iter().position(|s| s.id == self.id) {
                 Some(pos) => {
-                    cache[pos].world.clone_from(&self.world);
+                    cache[pos].world.reset_from(&self.world, self.multibody);
                     pos
                 }
                 None => {
