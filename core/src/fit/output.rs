@@ -39,8 +39,11 @@ pub(crate) struct OutputLayer {
     h: usize,
     /// W by columns, each padded: column k at `[k*mp .. (k+1)*mp]`, H columns.
     w_cols: Vec<f64>,
-    /// W by rows (Wᵀ column-major): row i at `[i*h .. (i+1)*h]`, m rows.
-    w_rows: Vec<f64>,
+    /// Wᵀ by blocks of [`LANES`] hidden units: block b of row i (W_{i, 8b..8b+8}) at
+    /// `[b*m + i]`, for the H / 8 whole blocks.
+    w_blocks: Vec<[f64; LANES]>,
+    /// The H mod 8 last columns of W: W_{i, 8·(H/8) + j} at `[j*m + i]`.
+    w_tail: Vec<f64>,
     /// b, padded.
     bias: Vec<f64>,
 }
@@ -55,10 +58,21 @@ impl OutputLayer {
         for k in 0..h {
             w_cols[k * mp..k * mp + m].copy_from_slice(last.weight.column(k).as_slice());
         }
-        let w_rows = last.weight.transpose().as_slice().to_vec();
+        let blocks = h / LANES;
+        let mut w_blocks = vec![[0.0; LANES]; blocks * m];
+        for b in 0..blocks {
+            for i in 0..m {
+                for l in 0..LANES {
+                    w_blocks[b * m + i][l] = last.weight[(i, b * LANES + l)];
+                }
+            }
+        }
+        let w_tail = (blocks * LANES..h)
+            .flat_map(|k| last.weight.column(k).iter().copied().collect::<Vec<_>>())
+            .collect();
         let mut bias = vec![0.0; mp];
         bias[..m].copy_from_slice(last.bias.as_slice());
-        Self { m, mp, h, w_cols, w_rows, bias }
+        Self { m, mp, h, w_cols, w_blocks, w_tail, bias }
     }
 }
 
@@ -108,15 +122,21 @@ pub(crate) fn output_pass(
         layer,
         chunk,
         hidden,
-        g_cols: vec![0.0; layer.h * mp],
+        g_rows: vec![0.0; layer.h * layer.m],
         g_bias: vec![0.0; mp],
         scratch: vec![0.0; 5 * mp],
         loss: 0.0,
     };
-    op = pulp::Arch::new().dispatch(op);
+    op = if mp == LANES {
+        pulp::Arch::new().dispatch(OneVector(op)).0
+    } else {
+        pulp::Arch::new().dispatch(op)
+    };
     let m = layer.m;
     for (k, g) in grad_w.chunks_exact_mut(m).enumerate().take(layer.h) {
-        g.copy_from_slice(&op.g_cols[k * mp..k * mp + m]);
+        for (i, g) in g.iter_mut().enumerate() {
+            *g = op.g_rows[i * layer.h + k];
+        }
     }
     grad_b[..m].copy_from_slice(&op.g_bias[..m]);
     op.loss
@@ -127,8 +147,8 @@ struct Fused<'a, 'b> {
     layer: &'a OutputLayer,
     chunk: &'a ChunkRef<'b>,
     hidden: LastHidden<'a>,
-    /// ∂/∂W by padded columns, like [`OutputLayer::w_cols`].
-    g_cols: Vec<f64>,
+    /// ∂/∂W by rows: row i (∂/∂W_{i,·}, H entries) at `[i*h .. (i+1)*h]`.
+    g_rows: Vec<f64>,
     /// ∂/∂b, padded.
     g_bias: Vec<f64>,
     /// μ, r, W_g r and d of the current sample and the loss per lane, `mp` each.
@@ -174,26 +194,110 @@ impl<'a, 'b> pulp::WithSimd for Fused<'a, 'b> {
             for (gb, &d) in self.g_bias.iter_mut().zip(d.iter()) {
                 *gb += d;
             }
-            // ∂/∂W += d aᵀ, by columns.
-            rank_one_update(&mut self.g_cols, d, a);
-            // δ = (Wᵀ d) ⊙ s, by rows of W.
-            let mut rows = layer.w_rows.chunks_exact(h).zip(d.iter()).take(m);
-            if let Some((w_0, &d_0)) = rows.next() {
-                for (delta, &w) in delta.iter_mut().zip(w_0) {
-                    *delta = w * d_0;
-                }
-            }
-            for (w_i, &d_i) in rows {
-                for (delta, &w) in delta.iter_mut().zip(w_i) {
-                    *delta = w.mul_add(d_i, *delta);
-                }
-            }
-            for (delta, &s) in delta.iter_mut().zip(s) {
-                *delta *= s;
-            }
+            rank_one_update(&mut self.g_rows, &d[..m], a);
+            hidden_delta(layer, &d[..m], s, delta);
         }
         self.loss = 0.5 * loss.iter().sum::<f64>() * chunk.inv_n;
         self
+    }
+}
+
+/// The fused loop for m ≤ [`LANES`] (the policies of this project have m ≤ 6): every
+/// per-sample vector of outputs is one array, which the compiler keeps in one register.
+struct OneVector<'a, 'b>(Fused<'a, 'b>);
+
+impl<'a, 'b> pulp::WithSimd for OneVector<'a, 'b> {
+    type Output = OneVector<'a, 'b>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(mut self, _simd: S) -> Self::Output {
+        let op = &mut self.0;
+        let (layer, chunk) = (op.layer, op.chunk);
+        let (m, h) = (layer.m, layer.h);
+        let (w_cols, _) = layer.w_cols.as_chunks::<LANES>();
+        let (w_quads, w_rest) = w_cols.as_chunks::<4>();
+        let (bias, _) = layer.bias.as_chunks::<LANES>();
+        let bias = bias[0];
+        let (targets, _) = chunk.target.as_chunks::<LANES>();
+        let weights: Vec<&[[f64; LANES]]> =
+            chunk.weights.iter().map(|w| w.as_chunks::<LANES>().0).collect();
+        let (mut g_bias, mut loss) = ([0.0; LANES], [0.0; LANES]);
+        let samples = op
+            .hidden
+            .act
+            .chunks_exact(h)
+            .zip(op.hidden.slope.chunks_exact(h))
+            .zip(op.hidden.delta.chunks_exact_mut(h))
+            .zip(targets)
+            .zip(chunk.group);
+        for ((((a, s), delta), y), &g) in samples {
+            // μ = W a + b: four partial sums (columns k mod 4), so that four multiply–add
+            // chains run side by side.
+            let (a_quads, a_rest) = a.as_chunks::<4>();
+            let mut t = [[0.0; LANES]; 4];
+            for (a4, w4) in a_quads.iter().zip(w_quads) {
+                for p in 0..4 {
+                    for l in 0..LANES {
+                        t[p][l] = w4[p][l].mul_add(a4[p], t[p][l]);
+                    }
+                }
+            }
+            for (&a_k, w_k) in a_rest.iter().zip(w_rest) {
+                for l in 0..LANES {
+                    t[0][l] = w_k[l].mul_add(a_k, t[0][l]);
+                }
+            }
+            let mut r = [0.0; LANES];
+            for l in 0..LANES {
+                r[l] = y[l] - (bias[l] + ((t[0][l] + t[1][l]) + (t[2][l] + t[3][l])));
+            }
+            // W_g r by columns of W_g (its padding rows are 0), the loss and d.
+            let mut wr = [0.0; LANES];
+            for (w_k, &r_k) in weights[g].iter().zip(&r[..m]) {
+                for l in 0..LANES {
+                    wr[l] = w_k[l].mul_add(r_k, wr[l]);
+                }
+            }
+            let mut d = [0.0; LANES];
+            for l in 0..LANES {
+                loss[l] = r[l].mul_add(wr[l], loss[l]);
+                d[l] = -wr[l] * chunk.inv_n;
+                g_bias[l] += d[l];
+            }
+            rank_one_update(&mut op.g_rows, &d[..m], a);
+            hidden_delta(layer, &d[..m], s, delta);
+        }
+        op.g_bias[..LANES].copy_from_slice(&g_bias);
+        op.loss = 0.5 * loss.iter().sum::<f64>() * chunk.inv_n;
+        self
+    }
+}
+
+/// δ = (Wᵀ d) ⊙ s for one sample (d of length m, s and δ of length H), by blocks of
+/// [`LANES`] hidden units, each summed over the m rows in a register and stored once.
+#[inline(always)]
+fn hidden_delta(layer: &OutputLayer, d: &[f64], s: &[f64], delta: &mut [f64]) {
+    let m = layer.m;
+    let (delta_blocks, delta_tail) = delta.as_chunks_mut::<LANES>();
+    let (s_blocks, s_tail) = s.as_chunks::<LANES>();
+    let rows = layer.w_blocks.chunks_exact(m);
+    for ((out, s), w) in delta_blocks.iter_mut().zip(s_blocks).zip(rows) {
+        let mut acc = [0.0; LANES];
+        for (w_i, &d_i) in w.iter().zip(d) {
+            for l in 0..LANES {
+                acc[l] = w_i[l].mul_add(d_i, acc[l]);
+            }
+        }
+        for l in 0..LANES {
+            out[l] = acc[l] * s[l];
+        }
+    }
+    for ((out, &s), w) in delta_tail.iter_mut().zip(s_tail).zip(layer.w_tail.chunks_exact(m)) {
+        let mut acc = 0.0;
+        for (&w_i, &d_i) in w.iter().zip(d) {
+            acc = w_i.mul_add(d_i, acc);
+        }
+        *out = acc * s;
     }
 }
 
@@ -235,20 +339,15 @@ fn mat_vec(y: &mut [f64], b: &[f64], w: &[f64], x: &[f64]) {
     }
 }
 
-/// g_k ← g_k + x_k d for every column k of g (padded length `d.len()`, stored one after
-/// another), one vector of d at a time so that it stays in a register over the columns.
+/// ∂/∂W += d aᵀ for one sample, row by row: row i of g (H entries, stored one after another)
+/// gains d_i a. The loop over a row is contiguous, so it becomes whole-vector multiply–adds
+/// (by columns it would be one short vector per column, which the compiler turned into
+/// gathers and scatters).
 #[inline(always)]
-fn rank_one_update(g: &mut [f64], d: &[f64], x: &[f64]) {
-    let mp = d.len();
-    let (d, _) = d.as_chunks::<LANES>();
-    for (v, &d) in d.iter().enumerate() {
-        for (g_k, &x_k) in g.chunks_exact_mut(mp).zip(x) {
-            let (g_k, _) = g_k[v * LANES..].as_chunks_mut::<LANES>();
-            let mut t = g_k[0];
-            for l in 0..LANES {
-                t[l] = d[l].mul_add(x_k, t[l]);
-            }
-            g_k[0] = t;
+fn rank_one_update(g: &mut [f64], d: &[f64], a: &[f64]) {
+    for (g_i, &d_i) in g.chunks_exact_mut(a.len()).zip(d) {
+        for (g, &a_k) in g_i.iter_mut().zip(a) {
+            *g = d_i.mul_add(a_k, *g);
         }
     }
 }
