@@ -18,17 +18,29 @@ pub fn sigmoid(z: f64) -> f64 {
 /// Always inlined, so that [`softplus_layer`] compiles it with the vector width of the CPU.
 #[inline(always)]
 pub fn softplus_and_slope(z: f64) -> (f64, f64) {
-    softplus_from_exp(z, exp_nonpositive(-z.abs()))
+    softplus_from_exp::<false>(z, exp_impl::<false>(-z.abs()))
+}
+
+/// `a·b + c`, as one fused multiply–add (rounded once) when `FUSED`, else rounded twice.
+///
+/// The batched layer uses the fused form: it halves the arithmetic of the polynomials, and it
+/// only runs inside [`softplus_layer`]'s dispatch, where the CPU has the instruction (on a CPU
+/// without it the library's exact `fma` gives the same bits, slowly). The scalar functions
+/// stay unfused: they run in code compiled without the instruction, where each `fma` would
+/// be a library call.
+#[inline(always)]
+fn madd<const FUSED: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FUSED { a.mul_add(b, c) } else { a * b + c }
 }
 
 /// `(softplus(z), sigmoid(z))` given e = e^{−|z|}.
 #[inline(always)]
-fn softplus_from_exp(z: f64, e: f64) -> (f64, f64) {
+fn softplus_from_exp<const FUSED: bool>(z: f64, e: f64) -> (f64, f64) {
     // One division serves both 1/(1 + e) (the slope) and 1/(2 + f) (inside log1p).
     let (f, offset) = log1p_reduce(e);
     let (one_e, two_f) = (1.0 + e, 2.0 + f);
     let r = 1.0 / (one_e * two_f);
-    let a = z.max(0.0) + offset + log1p_series(f * (one_e * r));
+    let a = z.max(0.0) + offset + log1p_series::<FUSED>(f * (one_e * r));
     let s = if z >= 0.0 { 1.0 } else { e } * (two_f * r);
     (a, s)
 }
@@ -39,9 +51,10 @@ fn softplus_from_exp(z: f64, e: f64) -> (f64, f64) {
 ///
 /// This loop is most of the policy fit's time. `pulp` runs it in a copy compiled for the
 /// widest vector instructions the CPU has (AVX-512 or AVX2, detected at run time; plain SSE2
-/// otherwise). Every element goes through the same IEEE operations in the same order (no
-/// fused multiply–adds are formed), so the result is bitwise the same on every path and
-/// equal to [`softplus_and_slope`] element by element.
+/// otherwise). The polynomials use fused multiply–adds (see [`madd`]); every element goes
+/// through the same correctly rounded operations in the same order on every path, so the
+/// result is bitwise the same whatever the CPU's vector width. It agrees with
+/// [`softplus_and_slope`] to about 1 ulp (tested in this module).
 pub(crate) fn softplus_layer(act: &mut [f64], slope: &mut [f64], bias: &[f64]) {
     pulp::Arch::new().dispatch(SoftplusLayer { act, slope, bias });
 }
@@ -74,10 +87,10 @@ impl pulp::WithSimd for SoftplusLayer<'_> {
         for (a_blk, s_blk) in blocks {
             let e = &mut e[..a_blk.len()];
             for (e, a) in e.iter_mut().zip(a_blk.iter()) {
-                *e = exp_nonpositive(-a.abs());
+                *e = exp_impl::<true>(-a.abs());
             }
             for ((a, s), &e) in a_blk.iter_mut().zip(s_blk.iter_mut()).zip(e.iter()) {
-                (*a, *s) = softplus_from_exp(*a, e);
+                (*a, *s) = softplus_from_exp::<true>(*a, e);
             }
         }
     }
@@ -113,6 +126,12 @@ const EXP_SERIES: [f64; 14] = [
 /// which is e^x to within 4e-308.
 #[inline(always)]
 pub fn exp_nonpositive(x: f64) -> f64 {
+    exp_impl::<false>(x)
+}
+
+/// [`exp_nonpositive`], with its polynomial fused or not (see [`madd`]).
+#[inline(always)]
+fn exp_impl<const FUSED: bool>(x: f64) -> f64 {
     const LOG2_E: f64 = std::f64::consts::LOG2_E;
     const LN2_HI: f64 = 6.931_471_803_691_238e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
@@ -123,7 +142,7 @@ pub fn exp_nonpositive(x: f64) -> f64 {
     let t = clamped * LOG2_E + ROUND;
     let k = t - ROUND;
     let r = (clamped - k * LN2_HI) - k * LN2_LO;
-    let p = exp_series(r);
+    let p = exp_series::<FUSED>(r);
     let k_bits = t.to_bits().wrapping_sub(ROUND.to_bits());
     let scale = f64::from_bits(k_bits.wrapping_add(1023) << 52);
     let y = p * scale;
@@ -156,7 +175,7 @@ const ATANH_SERIES: [f64; 11] = [
 #[inline]
 pub fn ln_1p_unit(e: f64) -> f64 {
     let (f, offset) = log1p_reduce(e);
-    offset + log1p_series(f / (2.0 + f))
+    offset + log1p_series::<false>(f / (2.0 + f))
 }
 
 /// The range reduction of [`ln_1p_unit`]: log(1 + e) = offset + log(1 + f), |f| ≤ √2 − 1.
@@ -175,36 +194,60 @@ fn log1p_reduce(e: f64) -> (f64, f64) {
 /// dependency chain is about half as long as Horner's over all eleven terms and the vector
 /// units are not left waiting.
 #[inline(always)]
-fn log1p_series(s: f64) -> f64 {
+fn log1p_series<const FUSED: bool>(s: f64) -> f64 {
     let c = &ATANH_SERIES;
+    let m = madd::<FUSED>;
     let u = s * s;
     let (u2, u4) = (u * u, (u * u) * (u * u));
     let u8 = u4 * u4;
-    let q0 = c[2] + c[3] * u;
-    let q1 = c[4] + c[5] * u;
-    let q2 = c[6] + c[7] * u;
-    let q3 = c[8] + c[9] * u;
-    let low = (q0 + q1 * u2) + (q2 + q3 * u2) * u4;
-    let tail = low + c[10] * u8;
-    2.0 * s * (c[0] + u * (c[1] + u * tail))
+    let q0 = m(c[3], u, c[2]);
+    let q1 = m(c[5], u, c[4]);
+    let q2 = m(c[7], u, c[6]);
+    let q3 = m(c[9], u, c[8]);
+    let low = m(m(q3, u2, q2), u4, m(q1, u2, q0));
+    let tail = m(c[10], u8, low);
+    2.0 * s * m(u, m(u, tail, c[1]), c[0])
 }
 
 /// e^r for |r| ≤ ln 2 / 2 by its Taylor series to r¹³: 1 + r (1 + r (1/2 + r T(r))), where T
 /// holds the terms from r³ on. As in [`log1p_series`], the leading steps are Horner's and T
 /// (its rounding scaled down by |r|³ ≤ 0.042) is evaluated by Estrin's scheme.
 #[inline(always)]
-fn exp_series(r: f64) -> f64 {
+fn exp_series<const FUSED: bool>(r: f64) -> f64 {
     let c = &EXP_SERIES;
+    let m = madd::<FUSED>;
     let r2 = r * r;
     let r4 = r2 * r2;
     let r8 = r4 * r4;
-    let q0 = c[3] + c[4] * r;
-    let q1 = c[5] + c[6] * r;
-    let q2 = c[7] + c[8] * r;
-    let q3 = c[9] + c[10] * r;
-    let q4 = c[11] + c[12] * r;
-    let low = (q0 + q1 * r2) + (q2 + q3 * r2) * r4;
-    let high = q4 + c[13] * r2;
-    let tail = low + high * r8;
-    c[0] + r * (c[1] + r * (c[2] + r * tail))
+    let q0 = m(c[4], r, c[3]);
+    let q1 = m(c[6], r, c[5]);
+    let q2 = m(c[8], r, c[7]);
+    let q3 = m(c[10], r, c[9]);
+    let q4 = m(c[12], r, c[11]);
+    let low = m(m(q3, r2, q2), r4, m(q1, r2, q0));
+    let high = m(c[13], r2, q4);
+    let tail = m(high, r8, low);
+    m(r, m(r, m(r, tail, c[2]), c[1]), c[0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{softplus_and_slope, softplus_layer};
+
+    /// The fused batch layer against the scalar function, across the range and at the edges.
+    #[test]
+    fn batched_layer_matches_the_scalar_function_to_about_an_ulp() {
+        let mut z: Vec<f64> = (-4000..=4000).map(|i| f64::from(i) / 100.0).collect();
+        z.extend([-1000.0, -745.0, -708.5, -1e-300, 0.0, 1e-300, 708.5, 1000.0]);
+        let bias = [0.0];
+        let mut act = z.clone();
+        let mut slope = vec![0.0; z.len()];
+        softplus_layer(&mut act, &mut slope, &bias);
+        for ((&z, &a), &s) in z.iter().zip(&act).zip(&slope) {
+            let (a0, s0) = softplus_and_slope(z);
+            let close = |x: f64, y: f64| x == y || ((x - y) / y).abs() < 5e-16;
+            assert!(close(a, a0), "softplus({z}): batch {a} vs scalar {a0}");
+            assert!(close(s, s0), "sigmoid({z}): batch {s} vs scalar {s0}");
+        }
+    }
 }
