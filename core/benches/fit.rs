@@ -1,8 +1,10 @@
 //! Policy-fit benchmark: 100,000 weighted samples, an 18 → 50 softplus → 6 network,
 //! 100 L-BFGS iterations in f64, timed on 1 and on 2 rayon threads in the same process.
 //!
-//! Run: `cargo bench -p cgps-core --bench fit`. Prints wall times, the speed-up, and whether
-//! both thread counts gave the same θ bit for bit.
+//! Run: `cargo bench -p cgps-core --bench fit` (`FIT_BENCH_REPS`, default 3, repetitions per
+//! thread count). Prints, per run, the wall time and the on-CPU time of every pool thread (the
+//! machine is shared, so wall time also counts the time other jobs held the cores), the best
+//! of the repetitions, the speed-up, and whether all runs gave the same θ bit for bit.
 
 use std::time::Instant;
 
@@ -57,44 +59,84 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let params = FitParams { max_iterations: 100, tolerance: 0.0, ..FitParams::default() };
 
+    let reps: usize =
+        std::env::var("FIT_BENCH_REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
     let mut results = Vec::new();
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
-        let mut policy = initial.clone();
-        let (start, cpu_start) = (Instant::now(), process_cpu_seconds());
-        let report = pool.install(|| fit_policy(&mut policy, &data, &params))?;
-        let seconds = start.elapsed().as_secs_f64();
-        let cpu = process_cpu_seconds().zip(cpu_start).map(|(b, a)| b - a);
-        println!(
-            "fit {SAMPLES} samples, {STATE_DIM}->{HIDDEN}->{ACTION_DIM}, threads {threads}: {seconds:.3} s \
-             (cpu {}, {} iterations, {} evaluations, {:.2} ms/evaluation, loss {:.6} -> {:.6}, {})",
-            cpu.map(|c| format!("{c:.2} s")).unwrap_or_else(|| "n/a".into()),
-            report.iterations,
-            report.evaluations,
-            1e3 * seconds / report.evaluations as f64,
-            report.loss_before,
-            report.loss_after,
-            report.termination,
-        );
-        results.push((seconds, policy.params()));
+        let mut best: Option<Run> = None;
+        for _ in 0..reps {
+            let mut policy = initial.clone();
+            let cpu_before = pool_cpu_seconds(&pool);
+            let start = Instant::now();
+            let report = pool.install(|| fit_policy(&mut policy, &data, &params))?;
+            let wall = start.elapsed().as_secs_f64();
+            let cpu: Vec<f64> =
+                pool_cpu_seconds(&pool).iter().zip(&cpu_before).map(|(b, a)| b - a).collect();
+            println!(
+                "fit {SAMPLES} samples, {STATE_DIM}->{HIDDEN}->{ACTION_DIM}, threads {threads}: \
+                 wall {wall:.3} s, on-CPU per thread [{}] s ({} iterations, {} evaluations, \
+                 {:.2} ms/evaluation wall, loss {:.6} -> {:.6}, {})",
+                cpu.iter().map(|c| format!("{c:.3}")).collect::<Vec<_>>().join(", "),
+                report.iterations,
+                report.evaluations,
+                1e3 * wall / report.evaluations as f64,
+                report.loss_before,
+                report.loss_after,
+                report.termination,
+            );
+            let run = Run { wall, cpu_total: cpu.iter().sum(), theta: policy.params() };
+            if let Some(b) = &best
+                && b.theta.iter().zip(run.theta.iter()).any(|(x, y)| x.to_bits() != y.to_bits())
+            {
+                return Err("repetitions gave different θ".into());
+            }
+            best = Some(match best {
+                Some(b) => Run {
+                    wall: b.wall.min(run.wall),
+                    cpu_total: b.cpu_total.min(run.cpu_total),
+                    ..b
+                },
+                None => run,
+            });
+        }
+        if let Some(b) = best {
+            println!(
+                "threads {threads}: best of {reps}: wall {:.3} s, on-CPU {:.3} s (sum over threads)",
+                b.wall, b.cpu_total
+            );
+            results.push(b);
+        }
     }
-    let identical =
-        results[0].1.iter().zip(results[1].1.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
+    let identical = results[0]
+        .theta
+        .iter()
+        .zip(results[1].theta.iter())
+        .all(|(a, b)| a.to_bits() == b.to_bits());
     println!(
-        "speed-up on 2 threads: {:.2}x; θ bitwise identical: {identical}",
-        results[0].0 / results[1].0
+        "speed-up on 2 threads: {:.2}x wall (best 1-thread wall / best 2-thread wall); \
+         on-CPU 2 threads / 1 thread: {:.3}; θ bitwise identical: {identical}",
+        results[0].wall / results[1].wall,
+        results[1].cpu_total / results[0].cpu_total,
     );
     Ok(())
 }
 
-/// User + system CPU time of this process (Linux `/proc/self/stat`, clock ticks of 10 ms), so
-/// that a wall time inflated by other load on the machine can be recognized as such.
-fn process_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesized command name; utime and stime are fields 14 and 15.
-    let rest = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let utime: f64 = fields.get(11)?.parse().ok()?;
-    let stime: f64 = fields.get(12)?.parse().ok()?;
-    Some((utime + stime) / 100.0)
+/// One timed fit: wall time, on-CPU time summed over the pool's threads, and the result.
+struct Run {
+    wall: f64,
+    cpu_total: f64,
+    theta: nalgebra::DVector<f64>,
+}
+
+/// The on-CPU time of every worker thread of `pool` so far, s: the run time the kernel
+/// accounts to the thread (`/proc/thread-self/schedstat`, ns), read by the thread itself.
+/// Time the thread waited while other jobs held the core is not in it, unlike wall time.
+fn pool_cpu_seconds(pool: &rayon::ThreadPool) -> Vec<f64> {
+    pool.broadcast(|_| {
+        std::fs::read_to_string("/proc/thread-self/schedstat")
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+            .map_or(f64::NAN, |ns| ns as f64 * 1e-9)
+    })
 }

@@ -4,6 +4,10 @@
 //!
 //! `cargo bench -p cgps-sim --bench linearize`
 //!
+//! For the 2-thread run it also prints each worker thread's own on-CPU time: if the two
+//! halves are balanced and add up to the 1-thread figure, the wall-clock speed-up on two free
+//! cores is 1-thread on-CPU / busiest thread.
+//!
 //! The machine is shared, so every figure is given twice: wall-clock time, and on-CPU time
 //! (the run time the kernel accounts to this process's threads in `/proc/self/task/*/schedstat`,
 //! in ns), which does not count the time other jobs held the cores. Both are minima over
@@ -85,6 +89,52 @@ fn lin(
     })
 }
 
+/// On-CPU time of every worker thread of `pool` so far, s (`/proc/thread-self/schedstat`, read
+/// by each worker itself).
+fn pool_cpu_seconds(pool: &rayon::ThreadPool) -> Vec<f64> {
+    pool.broadcast(|_| {
+        std::fs::read_to_string("/proc/thread-self/schedstat")
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+            .map_or(f64::NAN, |ns| ns as f64 * 1e-9)
+    })
+}
+
+/// Like [`lin`], and also the on-CPU time of each of the pool's threads, µs per time step, of
+/// the repetition with the smallest wall-clock time.
+fn lin_per_thread(
+    d: &dyn Dynamics,
+    xs: &[DVector<f64>],
+    us: &[DVector<f64>],
+    pool: &rayon::ThreadPool,
+) -> (Figure, Vec<f64>) {
+    let n = d.state_dim();
+    let fd = FdParams { method: FdMethod::Forward, epsilon: 1e-7 };
+    let noise = DMatrix::zeros(n, n);
+    let k = 1e6 / (xs.len() - 1) as f64;
+    let mut best = (Figure::NONE, Vec::new());
+    for _ in 0..REPS {
+        std::thread::sleep(std::time::Duration::from_millis(3));
+        let (threads0, cpu0, start) =
+            (pool_cpu_seconds(pool), process_cpu_seconds(), Instant::now());
+        pool.install(|| {
+            std::hint::black_box(linearize(d, xs, us, &fd, &noise).expect("linearize"));
+        });
+        let wall = start.elapsed().as_secs_f64();
+        std::thread::sleep(std::time::Duration::from_millis(3));
+        let cpu = process_cpu_seconds() - cpu0;
+        let threads: Vec<f64> =
+            pool_cpu_seconds(pool).iter().zip(&threads0).map(|(b, a)| (b - a) * k).collect();
+        let figure = Figure { wall: wall * k, cpu: cpu * k };
+        if figure.wall < best.0.wall {
+            best = (best.0.min(figure), threads);
+        } else {
+            best.0 = best.0.min(figure);
+        }
+    }
+    best
+}
+
 /// Passes over the trajectory per step or plain-step measurement (about 0.1 s of work, long
 /// against the scheduler's accounting granularity).
 const PASSES: usize = 20;
@@ -136,11 +186,16 @@ fn main() {
     let (x, u) = (&demo.x[..], &demo.u[..]);
     let k = (18 + 6 + 1) as f64;
     let [mut st, mut rw, mut f1, mut f2] = [Figure::NONE; 4];
+    let mut f2_threads = Vec::new();
     for _ in 0..ROUNDS {
         st = st.min(step(d, x, u, &one));
         rw = rw.min(raw(d, x, u, &one));
         f1 = f1.min(lin(d, x, u, FdMethod::Forward, &one));
-        f2 = f2.min(lin(d, x, u, FdMethod::Forward, &two));
+        let (f, threads) = lin_per_thread(d, x, u, &two);
+        if f.wall < f2.wall {
+            f2_threads = threads;
+        }
+        f2 = f2.min(f);
     }
     let c1 = lin(d, x, u, FdMethod::Central, &one);
     println!("                                          wall µs    on-CPU µs");
@@ -170,6 +225,14 @@ fn main() {
         f2.cpu,
         f1.wall / f2.wall,
         f2.cpu / f1.cpu
+    );
+    // Each thread's own on-CPU time in the fastest 2-thread run: balanced halves of the
+    // 1-thread figure mean that on two free cores the wall time would be the larger half.
+    let busiest = f2_threads.iter().copied().fold(0.0, f64::max);
+    println!(
+        "  per-thread on-CPU (fastest 2-thread run) [{}] µs per step; 1-thread on-CPU / busiest thread {:.2}x",
+        f2_threads.iter().map(|c| format!("{c:.1}")).collect::<Vec<_>>().join(", "),
+        f1.cpu / busiest
     );
 
     let swimmer = TaskSpec::swimmer_default().build().expect("swimmer");
