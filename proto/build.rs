@@ -11,6 +11,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fds = compiler.file_descriptor_set();
     let out_dir = PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(out_dir.join("cgps_v1_descriptor.bin"), compiler.encode_file_descriptor_set())?;
-    tonic_prost_build::configure().build_client(true).build_server(true).compile_fds(fds)?;
+    // The two bulk messages have a hand-written codec (src/packed.rs); the wire format is the
+    // one declared in the .proto.
+    tonic_prost_build::configure()
+        .build_client(true)
+        .build_server(true)
+        .extern_path(".cgps.v1.TrajectoryDistribution", "crate::packed::TrajectoryDistribution")
+        .extern_path(".cgps.v1.StateSamples", "crate::packed::StateSamples")
+        .compile_fds(fds)?;
     Ok(())
 }

@@ -8,7 +8,8 @@ use tonic::transport::{Channel, ClientTlsConfig, Endpoint};
 
 use crate::auth::ClientAuth;
 use crate::limits::{
-    CONNECTION_WINDOW_BYTES, MAX_CLIENT_MESSAGE_BYTES, MAX_JOB_MESSAGE_BYTES, STREAM_WINDOW_BYTES,
+    CONNECTION_WINDOW_BYTES, MAX_CLIENT_MESSAGE_BYTES, MAX_FRAME_BYTES, MAX_JOB_MESSAGE_BYTES,
+    STREAM_WINDOW_BYTES,
 };
 use crate::pb;
 
@@ -33,6 +34,7 @@ pub fn lazy_channel(url: &str, options: &ClientOptions) -> Result<AuthChannel, S
         .tcp_nodelay(true)
         .initial_stream_window_size(STREAM_WINDOW_BYTES)
         .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
+        .max_frame_size(MAX_FRAME_BYTES)
         .http2_keep_alive_interval(Duration::from_secs(10))
         .keep_alive_timeout(Duration::from_secs(10))
         .keep_alive_while_idle(true);

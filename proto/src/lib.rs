@@ -6,6 +6,7 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`pb`] | the generated messages, clients and servers |
+//! | [`packed`] | `TrajectoryDistribution` and `StateSamples`, whose packed doubles are coded in bulk |
 //! | [`convert`] | `TryFrom<pb::X>` for core types (errors name the field) and `From<core::X>` for `pb::X` |
 //! | [`status`] | [`FieldError`] and the mapping of bad input to `INVALID_ARGUMENT` with `google.rpc.BadRequest` |
 //! | [`limits`] | message-size limits and the protocol version |
@@ -18,6 +19,7 @@ pub mod auth;
 pub mod client;
 pub mod convert;
 pub mod limits;
+pub mod packed;
 pub mod serving;
 pub mod status;
 pub mod trace_context;
@@ -26,6 +28,8 @@ pub mod trace_context;
 #[allow(missing_docs, clippy::all)]
 pub mod pb {
     tonic::include_proto!("cgps.v1");
+
+    pub use crate::packed::{StateSamples, TrajectoryDistribution};
 
     /// The encoded file descriptor set of `cgps.v1`, for server reflection.
     pub const FILE_DESCRIPTOR_SET: &[u8] =

@@ -26,6 +26,11 @@ pub fn trajectory_doubles(t: usize, n: usize, m: usize) -> usize {
     t * (n + m + n * m + m * m + n * n)
 }
 
+/// The largest HTTP/2 frame each end accepts, bytes. The default 16 KiB cuts a 2.7 MB result
+/// into about 170 DATA frames, each a separate trip through the HTTP/2 codec on both ends; at
+/// 1 MiB a walker job or result is three frames.
+pub const MAX_FRAME_BYTES: u32 = 1 << 20;
+
 /// HTTP/2 stream flow-control window, bytes. The default 64 KiB makes a 4 MB job take dozens
 /// of window updates (round trips) even on loopback; a window of the job size sends it in one go.
 pub const STREAM_WINDOW_BYTES: u32 = 8 << 20;
