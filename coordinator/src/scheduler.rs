@@ -180,15 +180,10 @@ impl Scheduler {
         async move {
             metrics.jobs_dispatched.inc();
             let started = Instant::now();
-            // Converting a walker job copies megabytes: off the async threads, and per attempt
-            // (retries are rare) rather than all jobs up front before the first dispatch.
-            let wire =
-                match tokio::task::spawn_blocking(move || pb::TrajectoryJob::from(job.as_ref()))
-                    .await
-                {
-                    Ok(w) => w,
-                    Err(e) => return Outcome::Fatal(format!("encoding the job panicked: {e}")),
-                };
+            // Converting a walker job is a copy of 2 MB (about 0.15 ms): done here, per attempt
+            // (retries are rare), since a hop to the blocking pool and back costs more than
+            // the copy on a loaded machine.
+            let wire = pb::TrajectoryJob::from(job.as_ref());
             let mut request = tonic::Request::new(pb::OptimizeTrajectoryRequest {
                 key: Some(key),
                 task_spec_json: task_spec_json.as_ref().clone(),
@@ -244,7 +239,11 @@ impl Scheduler {
                             Code::Unavailable if status.message().contains("draining") => {
                                 lease.mark_not_accepting()
                             }
-                            Code::DeadlineExceeded | Code::ResourceExhausted => {}
+                            Code::DeadlineExceeded => {}
+                            // Busy with jobs this pool did not lease (a previous coordinator's
+                            // jobs still running after a restart): wait for its heartbeat to
+                            // report a free slot instead of re-dispatching at once.
+                            Code::ResourceExhausted => lease.mark_full(),
                             // A reset connection, a refused connect, an unauthenticated worker:
                             // drop it until it registers again.
                             _ => lease.mark_lost(),

@@ -20,6 +20,10 @@ struct Entry {
     max_jobs: usize,
     running: usize,
     accepting: bool,
+    /// The worker refused a job for want of a slot: it is running jobs this coordinator did not
+    /// lease (a previous coordinator's, before a restart). No job goes to it until a heartbeat
+    /// reports a free slot, so a re-dispatch does not spin through its attempts.
+    full: bool,
     last_seen: Instant,
     generation: u64,
 }
@@ -55,6 +59,18 @@ impl Lease {
     /// once it registers again.
     pub fn mark_lost(&self) {
         self.pool.remove(&self.worker_id, self.generation);
+    }
+
+    /// The worker said all its slots are taken (`RESOURCE_EXHAUSTED`) although this lease
+    /// counted one as free: it is busy with jobs the pool does not know of. Sends it nothing
+    /// until a heartbeat reports fewer running jobs than slots.
+    pub fn mark_full(&self) {
+        if let Some(e) = self.pool.lock().get_mut(&self.worker_id)
+            && e.generation == self.generation
+        {
+            e.full = true;
+        }
+        self.pool.bump();
     }
 
     /// Stops sending this worker new jobs until its next heartbeat says otherwise.
@@ -111,6 +127,7 @@ impl WorkerPool {
             max_jobs: max_jobs.max(1),
             running: 0,
             accepting: true,
+            full: false,
             last_seen: Instant::now(),
             generation,
         };
@@ -120,12 +137,16 @@ impl WorkerPool {
         Ok(())
     }
 
-    /// Records a heartbeat; `false` when the worker is unknown (it must register again).
-    pub fn heartbeat(&self, worker_id: &str, accepting: bool) -> bool {
+    /// Records a heartbeat with the worker's own count of running jobs; `false` when the
+    /// worker is unknown (it must register again).
+    pub fn heartbeat(&self, worker_id: &str, accepting: bool, running_jobs: usize) -> bool {
         let known = match self.lock().get_mut(worker_id) {
             Some(e) => {
                 e.last_seen = Instant::now();
                 e.accepting = accepting;
+                if running_jobs < e.max_jobs {
+                    e.full = false;
+                }
                 true
             }
             None => false,
@@ -175,7 +196,7 @@ impl WorkerPool {
         let mut w = self.lock();
         let (id, e) = w
             .iter_mut()
-            .filter(|(_, e)| e.accepting && e.running < e.max_jobs)
+            .filter(|(_, e)| e.accepting && !e.full && e.running < e.max_jobs)
             // Fewest running jobs relative to capacity first; ids break ties so that the
             // choice does not depend on hash order.
             .min_by(|(ia, a), (ib, b)| {

@@ -1,7 +1,8 @@
 //! The scheduler against real worker servers on 127.0.0.1 whose job runner is chosen per test:
 //! an application error fails the run after one attempt (no retry), a result for the wrong
-//! key is dropped and the job re-dispatched until it runs out of attempts, and a good runner's
-//! results come back one per condition, sorted.
+//! key is dropped and the job re-dispatched until it runs out of attempts, a good runner's
+//! results come back one per condition, sorted, and a worker still busy with a dead
+//! coordinator's job is waited for rather than spun through the job's attempts.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -14,6 +15,7 @@ use cgps_coordinator::workers::WorkerPool;
 use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
 use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
 use cgps_proto::client::ClientOptions;
+use cgps_proto::pb;
 use cgps_worker::{JobError, JobRunner, WorkerSettings, run_worker};
 use nalgebra::{DMatrix, DVector};
 
@@ -23,11 +25,18 @@ enum Answer {
     Echo,
     InvalidTask,
     WrongIteration,
+    /// Echo after a sleep of [`SLOW`].
+    Slow,
 }
+
+/// The compute time of [`Answer::Slow`].
+const SLOW: Duration = Duration::from_millis(800);
 
 struct TestRunner {
     answer: Answer,
     calls: AtomicUsize,
+    /// Jobs inside `run` now (what a worker's heartbeat reports).
+    running: AtomicUsize,
 }
 
 impl JobRunner for TestRunner {
@@ -37,6 +46,12 @@ impl JobRunner for TestRunner {
             Answer::InvalidTask => return Err(JobError::InvalidTask("no such robot".into())),
             Answer::WrongIteration => job.iteration + 1,
             Answer::Echo => job.iteration,
+            Answer::Slow => {
+                self.running.fetch_add(1, Ordering::SeqCst);
+                std::thread::sleep(SLOW);
+                self.running.fetch_sub(1, Ordering::SeqCst);
+                job.iteration
+            }
         };
         Ok(TrajectoryResult {
             iteration,
@@ -88,7 +103,8 @@ async fn setup(
 ) -> (Scheduler, Arc<TestRunner>, tokio::sync::watch::Sender<bool>) {
     let metrics = Arc::new(Metrics::new());
     let pool = WorkerPool::new(ClientOptions::default(), metrics.clone());
-    let runner = Arc::new(TestRunner { answer, calls: AtomicUsize::new(0) });
+    let runner =
+        Arc::new(TestRunner { answer, calls: AtomicUsize::new(0), running: AtomicUsize::new(0) });
     let (stop, stop_rx) = tokio::sync::watch::channel(false);
     for w in 0..workers {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
@@ -100,6 +116,7 @@ async fn setup(
             max_jobs: 1,
             token: None,
             tls_ca: None,
+            tls: None,
             drain_timeout: Duration::from_secs(1),
         };
         let mut rx = stop_rx.clone();
@@ -172,4 +189,48 @@ async fn cancel_stops_waiting_for_workers() {
     };
     let (outcome, ()) = tokio::join!(run, canceller);
     assert!(matches!(outcome, Err(CoordinatorError::Cancelled)), "no worker, then cancelled");
+}
+
+/// After a coordinator restart, a worker may still be computing a job of the dead
+/// coordinator (the compute keeps its slot when the caller goes away), so it answers the new
+/// coordinator's first dispatch with RESOURCE_EXHAUSTED. The job must wait for the worker's
+/// heartbeat to report a free slot; re-dispatching at once would burn every attempt in
+/// milliseconds and fail the run.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_worker_busy_with_a_dead_coordinators_job_is_waited_for() {
+    let (scheduler, runner, _stop) = setup(Answer::Slow, 1).await;
+    let url = scheduler.pool.urls()[0].1.clone();
+    let channel = cgps_proto::client::lazy_channel(&url, &ClientOptions::default()).expect("url");
+    let mut orphan_client = cgps_proto::client::worker(channel);
+    let request = pb::OptimizeTrajectoryRequest {
+        key: Some(pb::JobKey { run_id: "old".into(), iteration: 4, condition: 1, attempt: 0 }),
+        task_spec_json: "{}".into(),
+        job: Some((&job(1)).into()),
+    };
+    let orphan = tokio::spawn(async move { orphan_client.optimize_trajectory(request).await });
+    let started = std::time::Instant::now();
+    while runner.running.load(Ordering::SeqCst) == 0 {
+        assert!(started.elapsed() < Duration::from_secs(10), "the orphan job never started");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    // Its coordinator is gone: the call is reset, the worker keeps computing.
+    orphan.abort();
+    // The worker's membership loop, as it heartbeats its own count of running jobs.
+    let (pool, counts) = (scheduler.pool.clone(), runner.clone());
+    let heartbeats = tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            pool.heartbeat("w0", true, counts.running.load(Ordering::SeqCst));
+        }
+    });
+    let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let results = scheduler
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .await
+        .expect("the job runs once the orphan has finished");
+    heartbeats.abort();
+    assert_eq!(results.iter().map(|r| r.condition).collect::<Vec<_>>(), vec![0]);
+    assert_eq!(runner.calls.load(Ordering::SeqCst), 2, "the orphan and the job, once each");
+    assert_eq!(scheduler.metrics.jobs_retried.get(), 1, "one refusal, then a wait, no spin");
+    assert!(started.elapsed() >= SLOW * 2, "the job ran after the orphan, not beside it");
 }

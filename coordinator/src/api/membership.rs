@@ -60,7 +60,7 @@ impl WorkerRegistry for RegistryApi {
         request: Request<pb::HeartbeatRequest>,
     ) -> Result<Response<pb::HeartbeatResponse>, Status> {
         let req = request.into_inner();
-        if self.pool.heartbeat(&req.worker_id, req.accepting) {
+        if self.pool.heartbeat(&req.worker_id, req.accepting, req.running_jobs as usize) {
             Ok(Response::new(pb::HeartbeatResponse {}))
         } else {
             Err(Status::not_found(format!("unknown worker {:?}: register again", req.worker_id)))
