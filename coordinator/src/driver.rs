@@ -1,6 +1,7 @@
 //! The loop that drives one run through Algorithm 1:
 //! `jobs → workers → apply_results → update_policy → update_duals → evaluate →
-//! finish_iteration → checkpoint → event`, the CPU-heavy steps on the blocking pool.
+//! finish_iteration → checkpoint → event`, the CPU-heavy steps on the blocking pool; the
+//! checkpoint of one iteration is written while the next iteration's jobs run.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -132,7 +133,42 @@ fn update_metrics(metrics: &Metrics, run: &str, record: &IterationRecord) {
     metrics.policy_fit.observe(record.timings.fit);
 }
 
+/// Writes iteration k's checkpoint (`event` included) on the blocking pool, then publishes
+/// the event; gives the state back, or the error with whatever state survived.
+async fn checkpoint_and_publish(
+    handle: &Arc<RunHandle>,
+    ctx: &Arc<DriverContext>,
+    event: crate::events::RunEvent,
+    cgps: Cgps,
+    span: tracing::Span,
+) -> Result<Cgps, (Option<Cgps>, CoordinatorError)> {
+    let mut ck = handle.checkpoint_with(RunState::Running, "", &event);
+    ck.cgps = Some(cgps);
+    let data_dir = ctx.data_dir.clone();
+    let written = blocking(move || {
+        let _s = span.enter();
+        let r = checkpoint::write(&data_dir, &ck);
+        (ck.cgps, r)
+    })
+    .await;
+    match written {
+        Ok((Some(c), Ok(()))) => {
+            handle.publish(event, Some(&c));
+            Ok(c)
+        }
+        Ok((c, Err(e))) => Err((c, e)),
+        Ok((None, Ok(()))) | Err(_) => {
+            Err((None, CoordinatorError::Internal("checkpoint lost the run state".into())))
+        }
+    }
+}
+
 /// Runs iterations until the run is finished or something stops it; gives the state back.
+///
+/// Iteration k + 1's jobs depend only on the state in memory, so they go out while iteration
+/// k's checkpoint is still being written (serializing and fsyncing every q_i takes long for a
+/// walker run). Its event is still published only once the checkpoint is on disk; a crash
+/// before that resumes from iteration k - 1 and redoes k, which gives bitwise the same result.
 async fn iterate(
     handle: &Arc<RunHandle>,
     ctx: &Arc<DriverContext>,
@@ -168,24 +204,35 @@ async fn iterate(
     };
     let spec = Arc::new(handle.config.task_spec_json());
     let mut cancel = handle.cancel_signal();
-    while !cgps.is_finished() {
-        if *cancel.borrow() {
-            return (Some(cgps), Err(CoordinatorError::Cancelled));
-        }
+    let iteration_span = |k: u64| tracing::info_span!("iteration", run = %handle.id, iteration = k);
+    // The results of the iteration whose jobs ran alongside the previous checkpoint.
+    let mut gathered: Option<Vec<TrajectoryResult>> = None;
+    loop {
         let k = cgps.iteration();
-        let span = tracing::info_span!("iteration", run = %handle.id, iteration = k);
-        let jobs = match cgps.jobs() {
-            Ok(j) => j,
-            Err(e) => return (Some(cgps), Err(e.into())),
-        };
-        let results = match ctx
-            .scheduler
-            .run_jobs(&handle.id, &spec, jobs, &mut cancel)
-            .instrument(span.clone())
-            .await
-        {
-            Ok(r) => r,
-            Err(e) => return (Some(cgps), Err(e)),
+        let span = iteration_span(k);
+        let results = match gathered.take() {
+            Some(r) => r,
+            None => {
+                if cgps.is_finished() {
+                    break;
+                }
+                if *cancel.borrow() {
+                    return (Some(cgps), Err(CoordinatorError::Cancelled));
+                }
+                let jobs = match cgps.jobs() {
+                    Ok(j) => j,
+                    Err(e) => return (Some(cgps), Err(e.into())),
+                };
+                match ctx
+                    .scheduler
+                    .run_jobs(&handle.id, &spec, jobs, &mut cancel)
+                    .instrument(span.clone())
+                    .await
+                {
+                    Ok(r) => r,
+                    Err(e) => return (Some(cgps), Err(e)),
+                }
+            }
         };
         let (task2, span2) = (task.clone(), span.clone());
         let stepped = blocking(move || {
@@ -203,26 +250,37 @@ async fn iterate(
         };
         update_metrics(&ctx.metrics, &handle.id, &record);
         let event = handle.next_event(EventKind::Iteration(record));
-        let mut ck = handle.checkpoint_with(RunState::Running, "", &event);
-        ck.cgps = Some(cgps);
-        let data_dir = ctx.data_dir.clone();
-        let written = blocking(move || {
-            let _s = span.enter();
-            let r = checkpoint::write(&data_dir, &ck);
-            (ck.cgps, r)
-        })
-        .await;
-        match written {
-            Ok((Some(c), Ok(()))) => cgps = c,
-            Ok((c, Err(e))) => return (c, Err(e)),
-            Ok((None, Ok(()))) | Err(_) => {
-                return (
-                    None,
-                    Err(CoordinatorError::Internal("checkpoint lost the run state".into())),
+        let next_jobs =
+            if cgps.is_finished() || *cancel.borrow() { Ok(None) } else { cgps.jobs().map(Some) };
+        let checkpointed = checkpoint_and_publish(handle, ctx, event, cgps, span);
+        cgps = match next_jobs {
+            Ok(Some(jobs)) => {
+                let next_span = iteration_span(k + 1);
+                let (written, ran) = tokio::join!(
+                    checkpointed,
+                    ctx.scheduler
+                        .run_jobs(&handle.id, &spec, jobs, &mut cancel)
+                        .instrument(next_span)
                 );
+                let c = match written {
+                    Ok(c) => c,
+                    Err((c, e)) => return (c, Err(e)),
+                };
+                match ran {
+                    Ok(r) => gathered = Some(r),
+                    Err(e) => return (Some(c), Err(e)),
+                }
+                c
             }
-        }
-        handle.publish(event, Some(&cgps));
+            Ok(None) => match checkpointed.await {
+                Ok(c) => c,
+                Err((c, e)) => return (c, Err(e)),
+            },
+            Err(e) => match checkpointed.await {
+                Ok(c) => return (Some(c), Err(e.into())),
+                Err((c, e)) => return (c, Err(e)),
+            },
+        };
         tracing::info!(iteration = k, "iteration done");
     }
     (Some(cgps), Ok(()))

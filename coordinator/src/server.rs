@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use cgps_proto::auth::ServerAuth;
 use cgps_proto::client::ClientOptions;
-use cgps_proto::limits::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES};
+use cgps_proto::limits::{CONNECTION_WINDOW_BYTES, MAX_FRAME_BYTES, STREAM_WINDOW_BYTES};
 use cgps_proto::pb::coordinator_server::CoordinatorServer;
 use cgps_proto::pb::worker_registry_server::WorkerRegistryServer;
 use cgps_proto::{MAX_CLIENT_MESSAGE_BYTES, MAX_JOB_MESSAGE_BYTES, serving};
@@ -96,7 +96,8 @@ pub async fn run_coordinator(
     let mut builder = Server::builder()
         .tcp_nodelay(true)
         .initial_stream_window_size(STREAM_WINDOW_BYTES)
-        .initial_connection_window_size(CONNECTION_WINDOW_BYTES);
+        .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
+        .max_frame_size(MAX_FRAME_BYTES);
     if let Some(tls) = &settings.tls {
         builder = builder.tls_config(tls.load()?)?;
     }
