@@ -8,8 +8,9 @@ use std::time::{Duration, Instant};
 
 use cgps_proto::auth::ServerAuth;
 use cgps_proto::client::{self, ClientOptions};
-use cgps_proto::limits::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES};
+use cgps_proto::limits::{CONNECTION_WINDOW_BYTES, MAX_FRAME_BYTES, STREAM_WINDOW_BYTES};
 use cgps_proto::pb::worker_server::WorkerServer;
+use cgps_proto::serving::ServerTlsFiles;
 use cgps_proto::{MAX_JOB_MESSAGE_BYTES, serving};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
@@ -37,6 +38,9 @@ pub struct WorkerSettings {
     pub token: Option<String>,
     /// The CA to trust when the coordinator URL is `https://`.
     pub tls_ca: Option<PathBuf>,
+    /// TLS for this worker's own gRPC port (the coordinator then calls an `https://` advertise
+    /// URL and trusts the issuing CA with `--worker-tls-ca`); `None` serves plain text.
+    pub tls: Option<ServerTlsFiles>,
     /// How long a draining worker waits for its running jobs before it exits anyway (their
     /// calls then fail and the coordinator re-dispatches them).
     pub drain_timeout: Duration,
@@ -131,10 +135,19 @@ pub async fn run_worker(
         }
     };
 
-    Server::builder()
+    let mut builder = Server::builder()
         .tcp_nodelay(true)
         .initial_stream_window_size(STREAM_WINDOW_BYTES)
         .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
+        .max_frame_size(MAX_FRAME_BYTES);
+    if let Some(tls) = &settings.tls {
+        let config = tls.load().map_err(|e| WorkerError::Setting {
+            name: "--tls-cert/--tls-key".into(),
+            reason: e.to_string(),
+        })?;
+        builder = builder.tls_config(config)?;
+    }
+    builder
         .add_service(health_service)
         .add_service(reflection)
         .add_service(InterceptedService::new(worker, ServerAuth::new(settings.token.as_deref())))

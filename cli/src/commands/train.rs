@@ -78,6 +78,7 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
             max_jobs: 1,
             token: None,
             tls_ca: None,
+            tls: None,
             drain_timeout: Duration::from_secs(5),
         };
         workers.push(tokio::spawn(run_worker(

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
 
-use cgps_proto::serving;
+use cgps_proto::serving::{self, ServerTlsFiles};
 use cgps_worker::{SimRunner, WorkerSettings, run_worker};
 
 use crate::connect::token;
@@ -23,7 +23,8 @@ pub struct Args {
     /// gRPC address of the worker service.
     #[arg(long, default_value = "0.0.0.0:50052")]
     pub listen: SocketAddr,
-    /// The URL the coordinator reaches this worker at (default http://<hostname>:<listen port>).
+    /// The URL the coordinator reaches this worker at (default http://<hostname>:<listen port>,
+    /// https:// with --tls-cert).
     #[arg(long, env = "CGPS_ADVERTISE")]
     pub advertise: Option<String>,
     /// Prometheus `/metrics` address.
@@ -38,6 +39,13 @@ pub struct Args {
     /// PEM CA to trust for an https:// coordinator URL.
     #[arg(long)]
     pub tls_ca: Option<PathBuf>,
+    /// PEM certificate chain: serve the worker's gRPC port over TLS (the coordinator trusts
+    /// its CA with --worker-tls-ca).
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key of --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
     /// Log line format.
     #[arg(long, env = "CGPS_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
@@ -71,13 +79,19 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let listener = serving::bind(args.listen).await?;
     let port = listener.local_addr()?.port();
     let host = hostname();
+    let tls = match (args.tls_cert, args.tls_key) {
+        (Some(cert), Some(key)) => Some(ServerTlsFiles { cert, key, client_ca: None }),
+        _ => None,
+    };
+    let scheme = if tls.is_some() { "https" } else { "http" };
     let settings = WorkerSettings {
         worker_id: format!("{host}-{}", std::process::id()),
         coordinator_url: args.coordinator,
-        advertise_url: args.advertise.unwrap_or_else(|| format!("http://{host}:{port}")),
+        advertise_url: args.advertise.unwrap_or_else(|| format!("{scheme}://{host}:{port}")),
         max_jobs: args.max_jobs.unwrap_or_else(cores).max(1),
         token: token(&args.auth_token_file)?,
         tls_ca: args.tls_ca,
+        tls,
         drain_timeout: Duration::from_secs_f64(args.drain_timeout),
     };
     let metrics = serving::bind(args.metrics_listen).await?;

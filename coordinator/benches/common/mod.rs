@@ -132,6 +132,7 @@ pub async fn scheduler_with_workers(
             max_jobs: 1,
             token: None,
             tls_ca: None,
+            tls: None,
             drain_timeout: Duration::from_secs(1),
         };
         let mut stop = stop_rx.clone();

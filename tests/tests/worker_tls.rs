@@ -1,0 +1,148 @@
+//! TLS on the worker's own port: a worker serving with a certificate signed by a test CA
+//! (`--tls-cert/--tls-key`, advertising an `https://` URL) gets its jobs from a coordinator
+//! that trusts the CA (`--worker-tls-ca`), so a run completes over TLS; a plaintext call to
+//! the worker's port is refused, and a coordinator that does not trust the CA cannot use the
+//! worker (its run fails after its attempts, with no iteration done).
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use cgps_proto::client::{self, ClientOptions};
+use cgps_proto::pb;
+use cgps_proto::serving;
+use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
+use cgps_tests::config;
+use cgps_tests::procs::{Coordinator, Proc, free_port};
+use cgps_tests::prometheus;
+use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
+
+/// A test CA and a server certificate for 127.0.0.1 signed by it: (ca, cert, key) files.
+fn test_ca(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let ca_key = KeyPair::generate().expect("CA key");
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).expect("CA params");
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let ca_cert = ca_params.self_signed(&ca_key).expect("CA cert");
+    let issuer = Issuer::new(ca_params, ca_key);
+    let leaf_key = KeyPair::generate().expect("worker key");
+    let leaf = CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()])
+        .expect("worker params")
+        .signed_by(&leaf_key, &issuer)
+        .expect("worker cert");
+    let (ca, cert, key) = (dir.join("ca.pem"), dir.join("worker.pem"), dir.join("worker.key"));
+    std::fs::write(&ca, ca_cert.pem()).expect("write");
+    std::fs::write(&cert, leaf.pem()).expect("write");
+    std::fs::write(&key, leaf_key.serialize_pem()).expect("write");
+    (ca, cert, key)
+}
+
+/// A worker serving TLS on a fresh port; returns it and its port.
+fn tls_worker(dir: &Path, coordinator_url: &str, cert: &Path, key: &Path) -> (Proc, u16) {
+    let (port, metrics_port) = (free_port(), free_port());
+    let args: Vec<String> = vec![
+        "worker".into(),
+        "--coordinator".into(),
+        coordinator_url.into(),
+        "--listen".into(),
+        format!("127.0.0.1:{port}"),
+        "--advertise".into(),
+        format!("https://127.0.0.1:{port}"),
+        "--metrics-listen".into(),
+        format!("127.0.0.1:{metrics_port}"),
+        "--max-jobs".into(),
+        "1".into(),
+        "--log-format".into(),
+        "json".into(),
+        "--tls-cert".into(),
+        cert.display().to_string(),
+        "--tls-key".into(),
+        key.display().to_string(),
+    ];
+    let proc = Proc::start(&args, &[], &dir.join(format!("worker-tls-{port}.log")));
+    proc.wait_log("worker listening", Duration::from_secs(20));
+    (proc, port)
+}
+
+fn dispatched(metrics: &str) -> f64 {
+    let m = prometheus::parse(&prometheus::scrape(metrics).expect("scrape")).expect("parses");
+    m.value("cgps_jobs_dispatched_total", &[]).unwrap_or(0.0)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_tls_worker_serves_a_coordinator_that_trusts_its_ca_and_refuses_plaintext() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (ca, cert, key) = test_ca(dir.path());
+    let ca_arg = ca.display().to_string();
+    let port = free_port();
+    let coordinator = Coordinator::start(
+        dir.path(),
+        &dir.path().join("data"),
+        port,
+        &["--worker-tls-ca", &ca_arg],
+        &[],
+    );
+    let (_worker, worker_port) = tls_worker(dir.path(), &coordinator.url, &cert, &key);
+    wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
+
+    let mut c = cgps_tests::clients::coordinator(&coordinator.url, None);
+    submit(&mut c, "worker-over-tls", &config("swimmer-tiny.toml")).await;
+    watch_all(&mut c, "worker-over-tls", 0, Duration::from_secs(120)).await;
+    let run = get_run(&mut c, "worker-over-tls").await;
+    assert_eq!(run.state(), pb::RunState::Succeeded, "{run:?}");
+    assert!(dispatched(&coordinator.metrics) >= 1.0);
+
+    // The worker's port speaks TLS only: a plaintext health check fails, one over TLS with
+    // the CA passes.
+    let plain =
+        client::lazy_channel(&format!("http://127.0.0.1:{worker_port}"), &ClientOptions::default())
+            .expect("channel");
+    let mut plain = tonic_health::pb::health_client::HealthClient::new(plain);
+    let check = || tonic_health::pb::HealthCheckRequest { service: String::new() };
+    assert!(plain.check(check()).await.is_err(), "plaintext is refused by the TLS port");
+    let options = ClientOptions { tls: Some(serving::client_tls(&ca).expect("CA")), token: None };
+    let tls = client::lazy_channel(&format!("https://127.0.0.1:{worker_port}"), &options)
+        .expect("channel");
+    let status = tonic_health::pb::health_client::HealthClient::new(tls)
+        .check(check())
+        .await
+        .expect("health over TLS")
+        .into_inner()
+        .status();
+    assert_eq!(status, tonic_health::pb::health_check_response::ServingStatus::Serving);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_coordinator_that_does_not_trust_the_workers_ca_cannot_use_it() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (_ca, cert, key) = test_ca(dir.path());
+    // Another CA: the coordinator trusts it, not the one that signed the worker.
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).expect("dir");
+    let (other_ca, _, _) = test_ca(&other);
+    let other_arg = other_ca.display().to_string();
+    let port = free_port();
+    let coordinator = Coordinator::start(
+        dir.path(),
+        &dir.path().join("data"),
+        port,
+        &["--worker-tls-ca", &other_arg],
+        &[],
+    );
+    let (_worker, _) = tls_worker(dir.path(), &coordinator.url, &cert, &key);
+    wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
+    let mut c = cgps_tests::clients::coordinator(&coordinator.url, None);
+    submit(&mut c, "untrusted", &config("swimmer-tiny.toml")).await;
+    // Every attempt fails the TLS handshake: the worker is dropped, registers again, the job is
+    // retried, and after its last attempt the run fails without completing an iteration.
+    let deadline = std::time::Instant::now() + Duration::from_secs(90);
+    let run = loop {
+        let run = get_run(&mut c, "untrusted").await;
+        if run.state() == pb::RunState::Failed {
+            break run;
+        }
+        assert!(std::time::Instant::now() < deadline, "the run never failed: {run:?}");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    assert_eq!(run.completed_iterations, 0, "{run:?}");
+    assert!(run.error.contains("attempts"), "the error names the attempts: {}", run.error);
+    assert!(dispatched(&coordinator.metrics) >= 2.0, "the job was dispatched and retried");
+}
