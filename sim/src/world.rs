@@ -103,7 +103,7 @@ impl World {
                 return None;
             }
             for (l, link) in from.links().enumerate() {
-                to.link_mut(l)?.joint = link.joint.clone();
+                to.link_mut(l)?.joint = link.joint;
             }
             to.generalized_velocity_mut().copy_from(&from.generalized_velocity());
             Some(())

@@ -59,14 +59,12 @@ impl OutputLayer {
             w_cols[k * mp..k * mp + m].copy_from_slice(last.weight.column(k).as_slice());
         }
         let blocks = h / LANES;
-        let mut w_blocks = vec![[0.0; LANES]; blocks * m];
-        for b in 0..blocks {
-            for i in 0..m {
-                for l in 0..LANES {
-                    w_blocks[b * m + i][l] = last.weight[(i, b * LANES + l)];
-                }
-            }
-        }
+        let w_blocks = (0..blocks * m)
+            .map(|j| {
+                let (b, i) = (j / m, j % m);
+                std::array::from_fn(|l| last.weight[(i, b * LANES + l)])
+            })
+            .collect();
         let w_tail = (blocks * LANES..h)
             .flat_map(|k| last.weight.column(k).iter().copied().collect::<Vec<_>>())
             .collect();
