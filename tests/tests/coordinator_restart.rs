@@ -78,6 +78,10 @@ async fn restart_after_a_checkpoint_resumes_and_ends_bitwise_equal() {
     // The workers find the new coordinator by themselves (heartbeat NOT_FOUND → register).
     wait_workers(&coordinator.metrics, 2.0, Duration::from_secs(30));
     let events = watch_all(&mut c, "restarted", 0, Duration::from_secs(300)).await;
+    // Workers still computing the killed coordinator's jobs refuse the new coordinator's first
+    // dispatch (RESOURCE_EXHAUSTED); the job must wait for a free slot, not burn its attempts.
+    let refusals = coordinator.proc.log_text().matches("ResourceExhausted").count();
+    eprintln!("dispatches refused by workers busy with the killed coordinator's jobs: {refusals}");
     let its: Vec<u64> = iterations(&events).iter().map(|r| r.iteration).collect();
     assert_eq!(its, vec![0, 1, 2], "every iteration exactly once across the restart");
     let st = states(&events);
