@@ -2,7 +2,8 @@
 //! the mean backward pass (Eq. 3–5), the covariance pass (S_t forward plus the backward sweep
 //! with 5 K/A iterations per step), and the closed-form Eq. 8 on 6×6.
 //!
-//! Prints medians over repeated runs. Run with `cargo bench -p cgps-core --bench trajopt`.
+//! Prints the median and the minimum over repeated runs, of the wall-clock time and of the
+//! thread's on-CPU time. Run with `cargo bench -p cgps-core --bench trajopt`.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -42,24 +43,53 @@ fn median(mut samples: Vec<f64>) -> f64 {
     samples[samples.len() / 2]
 }
 
-/// (median, minimum) seconds of `repeats` timed runs after one warm-up run. The minimum is
-/// the figure least disturbed by other processes on a shared machine.
-fn time<F: FnMut()>(repeats: usize, mut f: F) -> (f64, f64) {
-    f();
-    let samples: Vec<f64> = (0..repeats)
-        .map(|_| {
-            let clock = Instant::now();
-            f();
-            clock.elapsed().as_secs_f64()
-        })
-        .collect();
-    let min = samples.iter().copied().fold(f64::INFINITY, f64::min);
-    (median(samples), min)
+/// This thread's on-CPU time so far, s (`/proc/thread-self/schedstat`, first field, ns). The
+/// kernel brings it up to date when the thread stops running, so [`time`] sleeps before each
+/// reading.
+fn thread_cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |ns| ns * 1e-9)
 }
 
-/// Prints a per-time-step figure in µs, median and minimum.
-fn report(what: &str, (median, min): (f64, f64), per: f64) {
-    println!("{what:<48} median {:8.2} us   min {:8.2} us", median / per * 1e6, min / per * 1e6);
+/// Median and minimum, seconds, of the wall-clock and of the on-CPU times of a kernel.
+struct Timing {
+    wall: (f64, f64),
+    cpu: (f64, f64),
+}
+
+/// Times `repeats` runs after one warm-up run. The minimum is the figure least disturbed by
+/// other processes on a shared machine; the on-CPU time also leaves out the time this thread
+/// waited for a core.
+fn time<F: FnMut()>(repeats: usize, mut f: F) -> Timing {
+    let settle = || std::thread::sleep(std::time::Duration::from_millis(1));
+    f();
+    let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+    for _ in 0..repeats {
+        settle();
+        let cpu0 = thread_cpu_seconds();
+        let clock = Instant::now();
+        f();
+        wall.push(clock.elapsed().as_secs_f64());
+        settle();
+        cpu.push(thread_cpu_seconds() - cpu0);
+    }
+    let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    Timing { wall: (median(wall.clone()), min(&wall)), cpu: (median(cpu.clone()), min(&cpu)) }
+}
+
+/// Prints a per-time-step (or per-call) figure in µs: wall-clock median and minimum, on-CPU
+/// median and minimum.
+fn report(what: &str, timing: &Timing, per: f64) {
+    let us = |s: f64| s / per * 1e6;
+    println!(
+        "{what:<52} wall median {:8.2} min {:8.2} | on-CPU median {:8.2} min {:8.2} us",
+        us(timing.wall.0),
+        us(timing.wall.1),
+        us(timing.cpu.0),
+        us(timing.cpu.1)
+    );
 }
 
 /// Copies `from` into `to` without allocating (`Vec::clone_from` would reallocate every
@@ -113,6 +143,8 @@ fn run() {
     let pull = PolicyPull { lambda: &lambda, a_inv: &a_inv, mu: &terms.mu, mu_x: &terms.mu_x };
 
     println!("trajopt kernels, n = {N}, m = {M}, T = {T}, single thread");
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("load average: {}", load.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
     let steps = T as f64;
 
     let mut ws = MeanPassWorkspace::new(N, M);
@@ -121,7 +153,7 @@ fn run() {
             mean_pass(&lin, &quad, &x_hat, &u_hat, Some(&pull), 0.0, &mut ws).expect("mean pass"),
         );
     });
-    report("mean backward pass (Eq. 3-5), per step", mean, steps);
+    report("mean backward pass (Eq. 3-5), per step", &mean, steps);
 
     // Exactly 5 K/A iterations per step: the tolerance 0 never stops the inner loop early.
     let params = TrajOptParams {
@@ -148,34 +180,39 @@ fn run() {
     });
     let mut big_k = big_k0.clone();
     let mut a_work = a_cov.clone();
-    let mut sweep_with = |inner: usize| {
+    // One covariance pass: S_t forward with the starting K_t, A_t, then the backward sweep
+    // with `inner` K/A iterations per step (the starting gains are restored before each run).
+    let mut pass_with = |inner: usize, with_forward: bool| {
         let params = TrajOptParams { inner_iterations: inner, ..params.clone() };
         time(21, || {
             reset(&mut big_k, &big_k0);
             reset(&mut a_work, &a_cov);
+            if with_forward {
+                forward_s(&lin, &initial_cov, &big_k, &a_work, &mut s_cov, &mut cws);
+            }
             let stats = backward_sweep(&input, &s_cov, &mut big_k, &mut a_work, &params, &mut cws)
                 .expect("sweep");
             assert_eq!(stats.max_inner, inner);
             black_box(stats);
         })
     };
-    let sweep_one = sweep_with(1);
-    let sweep = sweep_with(5);
+    let sweep_one = pass_with(1, false);
+    let sweep = pass_with(5, false);
     if std::env::var_os("TRAJOPT_BENCH_SWEEP_ONLY").is_some() {
         for _ in 0..20 {
-            black_box(sweep_with(5));
+            black_box(pass_with(5, false));
         }
         return;
     }
-    let pass = (forward.0 + sweep.0, forward.1 + sweep.1);
-    report("S_t forward propagation, per step", forward, steps);
-    report("backward sweep, 1 K/A iteration, per step", sweep_one, steps);
-    report("backward sweep, 5 K/A iterations, per step", sweep, steps);
-    report("covariance pass (S forward + sweep of 5), per step", pass, steps);
+    let pass = pass_with(5, true);
+    report("S_t forward propagation, per step", &forward, steps);
+    report("backward sweep, 1 K/A iteration, per step", &sweep_one, steps);
+    report("backward sweep, 5 K/A iterations, per step", &sweep, steps);
+    report("covariance pass (S forward + sweep of 5), per step", &pass, steps);
     let full = time(11, || {
         black_box(covariance_pass(&input, big_k0.clone(), a_cov.clone(), &params).expect("pass"));
     });
-    report("covariance stage (2 passes + final S), per step", full, steps);
+    report("covariance stage (2 passes + final S), per step", &full, steps);
 
     let q = rng.spd(M, 0.5);
     let m_mat = rng.spd(M, 0.1);
@@ -203,7 +240,7 @@ fn run() {
     let public = batch(&mut || {
         black_box(eq8::solve(black_box(&q), black_box(&m_mat), 10.0).expect("solve"));
     });
-    report("Eq. 8 closed form 6x6 (factor Q + cold solve)", cold, reps);
-    report("Eq. 8 closed form 6x6 (warm solve, Q factored)", warm, reps);
-    report("eq8::solve 6x6 (with input checks, allocating)", public, reps);
+    report("Eq. 8 closed form 6x6 (factor Q + cold solve)", &cold, reps);
+    report("Eq. 8 closed form 6x6 (warm solve, Q factored)", &warm, reps);
+    report("eq8::solve 6x6 (with input checks, allocating)", &public, reps);
 }

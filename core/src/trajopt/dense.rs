@@ -1,5 +1,5 @@
 //! Small dense kernels that work in preallocated buffers: Cholesky factorization and solves,
-//! a cyclic Jacobi symmetric eigendecomposition, and matrix helpers.
+//! small products and matrix helpers (the Jacobi eigendecomposition is in `jacobi.rs`).
 //!
 //! The backward passes call these once or several times per time step on m×m (m ≈ 6) and m×n
 //! matrices. nalgebra's decompositions take their input by value and allocate their results,
@@ -8,13 +8,47 @@
 
 use nalgebra::{DMatrix, DVector};
 
+pub use super::jacobi::jacobi_eigen;
+
+/// Calls `$f::<N>` with the runtime dimension `$n` turned into the constant `N` when it is
+/// 1–8 (the action dimensions of the tasks), and `$f::<0>` (dimension read at run time)
+/// otherwise. With a constant dimension the kernels' short loops unroll and vectorize; the
+/// arithmetic and its order are the same, so the results are bitwise the same.
+macro_rules! with_dim {
+    ($n:expr, $f:ident($($arg:expr),* $(,)?)) => {
+        match $n {
+            1 => $f::<1>($($arg),*),
+            2 => $f::<2>($($arg),*),
+            3 => $f::<3>($($arg),*),
+            4 => $f::<4>($($arg),*),
+            5 => $f::<5>($($arg),*),
+            6 => $f::<6>($($arg),*),
+            7 => $f::<7>($($arg),*),
+            8 => $f::<8>($($arg),*),
+            _ => $f::<0>($($arg),*),
+        }
+    };
+}
+pub(super) use with_dim;
+
+/// The dimension a kernel specialized by [`with_dim`] works with: `N`, or `n` when `N` is 0.
+#[inline(always)]
+pub(super) fn dim<const N: usize>(n: usize) -> usize {
+    debug_assert!(N == 0 || N == n);
+    if N == 0 { n } else { N }
+}
+
 /// Factorizes the symmetric matrix `a` as `a = L Lᵀ`, writing the lower factor into `l` (the
 /// strict upper triangle of `l` is zeroed). Returns `false` when `a` is not positive definite
 /// (a pivot is not strictly positive and finite).
 pub fn cholesky_into(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> bool {
     let n = a.nrows();
-    let a = a.as_slice();
-    let l = l.as_mut_slice();
+    with_dim!(n, cholesky_slices(n, a.as_slice(), l.as_mut_slice()))
+}
+
+fn cholesky_slices<const N: usize>(n: usize, a: &[f64], l: &mut [f64]) -> bool {
+    let n = dim::<N>(n);
+    let (a, l) = (&a[..n * n], &mut l[..n * n]);
     l.fill(0.0);
     // Column-major: entry (i, j) is at i + j n.
     for j in 0..n {
@@ -40,7 +74,9 @@ pub fn cholesky_into(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> bool {
 
 /// Solves L Lᵀ x = b in place for one column `b` (length n), `l` column-major n×n, with the
 /// reciprocals of L's diagonal precomputed in `inv_diag` (divisions dominate otherwise).
-fn solve_column(l: &[f64], inv_diag: &[f64], n: usize, b: &mut [f64]) {
+fn solve_column<const N: usize>(l: &[f64], inv_diag: &[f64], n: usize, b: &mut [f64]) {
+    let n = dim::<N>(n);
+    let (l, inv_diag, b) = (&l[..n * n], &inv_diag[..n], &mut b[..n]);
     // Forward substitution L y = b.
     for i in 0..n {
         let mut s = b[i];
@@ -85,17 +121,21 @@ pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
         return;
     }
     with_inv_diag(l, |inv_diag| {
-        let l = l.as_slice();
-        for column in b.as_mut_slice().chunks_exact_mut(n) {
-            solve_column(l, inv_diag, n, column);
-        }
+        with_dim!(n, solve_columns(l.as_slice(), inv_diag, n, b.as_mut_slice()))
     });
+}
+
+/// Every column of `b` (column-major, n rows) through [`solve_column`].
+fn solve_columns<const N: usize>(l: &[f64], inv_diag: &[f64], n: usize, b: &mut [f64]) {
+    for column in b.chunks_exact_mut(dim::<N>(n)) {
+        solve_column::<N>(l, inv_diag, n, column);
+    }
 }
 
 /// Overwrites the vector `b` with `(L Lᵀ)⁻¹ b`.
 pub fn cholesky_solve_vec_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let n = l.nrows();
-    with_inv_diag(l, |inv_diag| solve_column(l.as_slice(), inv_diag, n, b.as_mut_slice()));
+    with_inv_diag(l, |inv_diag| solve_column::<0>(l.as_slice(), inv_diag, n, b.as_mut_slice()));
 }
 
 /// Writes `(L Lᵀ)⁻¹` into `inv`, given the lower Cholesky factor `l`.
@@ -143,6 +183,22 @@ pub fn gemm_small(
     debug_assert_eq!(b.nrows(), inner);
     debug_assert_eq!(out.shape(), (r, c));
     let (a, b, out) = (a.as_slice(), b.as_slice(), out.as_mut_slice());
+    with_dim!(r, gemm_slices(alpha, a, b, beta, out, r, inner, c));
+}
+
+/// [`gemm_small`] on column-major slices, with `r` (the rows, the inner loop) specialized.
+#[allow(clippy::too_many_arguments)]
+fn gemm_slices<const N: usize>(
+    alpha: f64,
+    a: &[f64],
+    b: &[f64],
+    beta: f64,
+    out: &mut [f64],
+    r: usize,
+    inner: usize,
+    c: usize,
+) {
+    let r = dim::<N>(r);
     for j in 0..c {
         let column = &mut out[j * r..(j + 1) * r];
         if beta == 0.0 {
@@ -166,6 +222,19 @@ pub fn mul_small_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>
     let (r, inner) = a.shape();
     let c = b.ncols();
     let (a, b, out) = (a.as_slice(), b.as_slice(), out.as_mut_slice());
+    with_dim!(r, mul_slices(a, b, out, r, inner, c));
+}
+
+/// [`mul_small_into`] on column-major slices, with `r` (the inner loop) specialized.
+fn mul_slices<const N: usize>(
+    a: &[f64],
+    b: &[f64],
+    out: &mut [f64],
+    r: usize,
+    inner: usize,
+    c: usize,
+) {
+    let r = dim::<N>(r);
     out.fill(0.0);
     for j in 0..c {
         let column = &mut out[j * r..(j + 1) * r];
@@ -184,6 +253,19 @@ pub fn tr_mul_small_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f
     let (inner, r) = a.shape();
     let c = b.ncols();
     let (a, b, out) = (a.as_slice(), b.as_slice(), out.as_mut_slice());
+    with_dim!(inner, tr_mul_slices(a, b, out, r, inner, c));
+}
+
+/// [`tr_mul_small_into`] on column-major slices, with `inner` (the dot products) specialized.
+fn tr_mul_slices<const N: usize>(
+    a: &[f64],
+    b: &[f64],
+    out: &mut [f64],
+    r: usize,
+    inner: usize,
+    c: usize,
+) {
+    let inner = dim::<N>(inner);
     for j in 0..c {
         let b_column = &b[j * inner..(j + 1) * inner];
         for i in 0..r {
@@ -191,97 +273,6 @@ pub fn tr_mul_small_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f
             out[i + j * r] = a_column.iter().zip(b_column).map(|(x, y)| x * y).sum();
         }
     }
-}
-
-/// Symmetric eigendecomposition by cyclic Jacobi rotations: on return `a` is overwritten,
-/// `values` holds the eigenvalues and the columns of `vectors` the orthonormal eigenvectors,
-/// so the input equals `vectors · diag(values) · vectorsᵀ`.
-///
-/// Jacobi is used instead of a QR-based solver because it reaches full relative accuracy on
-/// the small matrices of Eq. 8, runs without allocating, and converges in one or two sweeps
-/// when the input is nearly diagonal (a warm start, see [`super::eq8::Eq8Solver`]). Returns
-/// `false` if the sweeps did not reduce the off-diagonal mass to roundoff (not expected for
-/// finite input).
-pub fn jacobi_eigen(
-    a: &mut DMatrix<f64>,
-    values: &mut DVector<f64>,
-    vectors: &mut DMatrix<f64>,
-) -> bool {
-    const MAX_SWEEPS: usize = 60;
-    let n = a.nrows();
-    vectors.fill_with_identity();
-    let a = a.as_mut_slice();
-    let v = vectors.as_mut_slice();
-    let total: f64 = a.iter().map(|x| x * x).sum();
-    let mut converged = n <= 1;
-    for sweep in 0..MAX_SWEEPS {
-        let mut off = 0.0;
-        for q in 1..n {
-            for p in 0..q {
-                off += a[p + q * n] * a[p + q * n];
-            }
-        }
-        if off <= 1e-32 * total || off == 0.0 {
-            converged = true;
-            break;
-        }
-        // The first sweeps skip entries well below the average off-diagonal size (the
-        // threshold strategy of cyclic Jacobi), which saves rotations on warm starts.
-        let skip_below = if sweep < 3 { 0.2 * (off / (n * n) as f64).sqrt() } else { 0.0 };
-        for q in 1..n {
-            for p in 0..q {
-                let apq = a[p + q * n];
-                let (app, aqq) = (a[p + p * n], a[q + q * n]);
-                // An entry below roundoff of its diagonal moves the eigenvalues only at second
-                // order: drop it instead of rotating (this is what ends warm-started sweeps).
-                if apq.abs() <= 1e-3 * f64::EPSILON * (app.abs() + aqq.abs()) {
-                    a[p + q * n] = 0.0;
-                    a[q + p * n] = 0.0;
-                    continue;
-                }
-                if apq.abs() < skip_below {
-                    continue;
-                }
-                let theta = (aqq - app) / (2.0 * apq);
-                // t = tan of the rotation angle, the smaller root of t² + 2θt − 1 = 0.
-                let t = if theta == 0.0 {
-                    1.0
-                } else {
-                    theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
-                };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                // Rotate rows/columns p and q of the symmetric matrix, keeping it symmetric.
-                for k in 0..n {
-                    if k == p || k == q {
-                        continue;
-                    }
-                    let akp = a[k + p * n];
-                    let akq = a[k + q * n];
-                    let new_p = c * akp - s * akq;
-                    let new_q = s * akp + c * akq;
-                    a[k + p * n] = new_p;
-                    a[p + k * n] = new_p;
-                    a[k + q * n] = new_q;
-                    a[q + k * n] = new_q;
-                }
-                a[p + p * n] = app - t * apq;
-                a[q + q * n] = aqq + t * apq;
-                a[p + q * n] = 0.0;
-                a[q + p * n] = 0.0;
-                for k in 0..n {
-                    let vkp = v[k + p * n];
-                    let vkq = v[k + q * n];
-                    v[k + p * n] = c * vkp - s * vkq;
-                    v[k + q * n] = s * vkp + c * vkq;
-                }
-            }
-        }
-    }
-    for i in 0..n {
-        values[i] = a[i + i * n];
-    }
-    converged
 }
 
 /// Replaces `m` by `(m + mᵀ) / 2`, removing the roundoff asymmetry of products like `Aᵀ V A`.
@@ -322,7 +313,12 @@ pub fn max_abs_diff(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
 pub fn scaled_outer_into(u: &DMatrix<f64>, d: &DVector<f64>, out: &mut DMatrix<f64>) {
     let n = u.nrows();
     let k = u.ncols();
-    let (u, d, o) = (u.as_slice(), d.as_slice(), out.as_mut_slice());
+    with_dim!(n, scaled_outer_slices(u.as_slice(), d.as_slice(), out.as_mut_slice(), n, k));
+}
+
+/// [`scaled_outer_into`] on column-major slices, with `n` specialized.
+fn scaled_outer_slices<const N: usize>(u: &[f64], d: &[f64], o: &mut [f64], n: usize, k: usize) {
+    let n = dim::<N>(n);
     for j in 0..n {
         for i in j..n {
             let mut s = 0.0;
@@ -401,15 +397,21 @@ mod tests {
     }
 
     #[test]
-    fn jacobi_reconstructs_the_matrix() {
-        let a = spd(7, 9) - DMatrix::identity(7, 7) * 0.4;
-        let mut work = a.clone();
-        let mut values = DVector::zeros(7);
-        let mut vectors = DMatrix::zeros(7, 7);
-        assert!(jacobi_eigen(&mut work, &mut values, &mut vectors));
-        let mut rebuilt = DMatrix::zeros(7, 7);
-        scaled_outer_into(&vectors, &values, &mut rebuilt);
-        assert!((&rebuilt - &a).amax() < 1e-13);
-        assert!((vectors.transpose() * &vectors - DMatrix::identity(7, 7)).amax() < 1e-13);
+    fn specialized_kernels_match_the_run_time_dimension() {
+        // The same arithmetic in the same order: bitwise equal results.
+        for n in 1..=8 {
+            let a = spd(n, 21);
+            let b = DMatrix::from_fn(n, 3, |i, j| (i as f64 + 1.0) * 0.37 - j as f64);
+            let mut fixed = vec![0.0; n * 3];
+            let mut run_time = vec![0.0; n * 3];
+            with_dim!(n, mul_slices(a.as_slice(), b.as_slice(), &mut fixed, n, n, 3));
+            mul_slices::<0>(a.as_slice(), b.as_slice(), &mut run_time, n, n, 3);
+            assert_eq!(fixed, run_time);
+            let mut l = DMatrix::zeros(n, n);
+            assert!(cholesky_into(&a, &mut l));
+            let mut l0 = vec![0.0; n * n];
+            assert!(cholesky_slices::<0>(n, a.as_slice(), &mut l0));
+            assert_eq!(l.as_slice(), &l0[..]);
+        }
     }
 }

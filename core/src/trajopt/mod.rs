@@ -17,6 +17,7 @@ pub mod covariance;
 pub mod dense;
 pub mod eq8;
 pub mod iteration;
+mod jacobi;
 pub mod lagrangian;
 pub mod line_search;
 pub mod params;
