@@ -1,6 +1,8 @@
 //! The coordinator's peak memory for a walker run with 16 conditions: the run state (16
 //! walker q_i with T = 500, the policy, λ), one iteration's 16 results with their samples,
-//! the policy fit over all samples, and the checkpoint serialization. The jobs run on two
+//! the policy fit over all samples, and the checkpoint as the driver writes it
+//! (`checkpoint::write`). It prints the peak after each phase, so the phase that sets it shows.
+//! The jobs run on two
 //! in-process echo workers (so their buffers count too: the figure is an upper bound for the
 //! coordinator alone). The evaluation rollouts need the simulator and are left out.
 //!
@@ -11,6 +13,8 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
+use cgps_coordinator::checkpoint::{self, CHECKPOINT_VERSION, Checkpoint};
+use cgps_coordinator::events::RunState;
 use cgps_core::cgps::{Cgps, CgpsConfig, Evaluation};
 use cgps_core::policy::PolicyConfig;
 use common::{WALKER, peak_rss_mib, scheduler_with_workers, walker_q};
@@ -33,10 +37,13 @@ fn main() {
         let mut cgps = Cgps::new(config, qs, n, m, (1..n).collect()).expect("run state");
         let spec = Arc::new(String::from("{}"));
         let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+        let dir = tempfile::tempdir().expect("temp dir");
         let mut checkpoint_bytes = 0;
-        for _ in 0..2 {
+        let mut phases = Vec::new();
+        for k in 0..2 {
             let jobs = cgps.jobs().expect("jobs");
             let results = scheduler.run_jobs("bench", &spec, jobs, &mut cancel).await.expect("jobs ran");
+            phases.push((format!("iteration {k}: jobs and results"), peak_rss_mib()));
             cgps = tokio::task::spawn_blocking(move || {
                 cgps.apply_results(results).expect("results");
                 cgps.update_policy().expect("fit");
@@ -47,7 +54,29 @@ fn main() {
             })
             .await
             .expect("blocking step");
-            checkpoint_bytes = serde_json::to_vec(&cgps).expect("checkpoint").len();
+            phases.push((format!("iteration {k}: policy fit and duals"), peak_rss_mib()));
+            let ck = Checkpoint {
+                version: CHECKPOINT_VERSION,
+                run_id: "bench".into(),
+                config_toml: String::new(),
+                created_unix_ms: 0,
+                state: RunState::Running,
+                error: String::new(),
+                events: Vec::new(),
+                cgps: Some(cgps),
+            };
+            let data_dir = dir.path().to_path_buf();
+            let (ck, written) = tokio::task::spawn_blocking(move || {
+                let r = checkpoint::write(&data_dir, &ck);
+                (ck, r)
+            })
+            .await
+            .expect("blocking checkpoint");
+            written.expect("checkpoint written");
+            cgps = ck.cgps.expect("state back");
+            checkpoint_bytes = std::fs::metadata(checkpoint::run_dir(dir.path(), "bench").join("checkpoint.json"))
+                .map_or(0, |m| m.len());
+            phases.push((format!("iteration {k}: checkpoint"), peak_rss_mib()));
         }
         println!(
             "walker run, {CONDITIONS} conditions, T = {}, {samples} samples/step: peak RSS {:.0} MiB (process start {:.0} MiB), \
@@ -57,6 +86,9 @@ fn main() {
             before,
             checkpoint_bytes as f64 / 1e6
         );
+        for (phase, peak) in phases {
+            println!("  peak after {phase:<40} {peak:5.0} MiB");
+        }
         let _ = stop.send(true);
     });
 }

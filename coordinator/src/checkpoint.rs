@@ -7,7 +7,7 @@
 //! run continues exactly where the checkpoint left it.
 
 use std::fs::{self, File};
-use std::io::Write;
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use cgps_core::cgps::Cgps;
@@ -57,10 +57,14 @@ pub fn write(data_dir: &Path, checkpoint: &Checkpoint) -> Result<(), Coordinator
     fs::create_dir_all(&dir).map_err(|e| err(&dir, e))?;
     let path = dir.join("checkpoint.json");
     let tmp = dir.join("checkpoint.json.tmp");
-    let bytes = serde_json::to_vec(checkpoint).map_err(|e| err(&path, e))?;
     {
-        let mut f = File::create(&tmp).map_err(|e| err(&tmp, e))?;
-        f.write_all(&bytes).map_err(|e| err(&tmp, e))?;
+        // Streamed through a buffer rather than serialized into memory first: a walker run's
+        // checkpoint is tens of megabytes of JSON (every q_i), which would otherwise be the
+        // largest single allocation of the coordinator.
+        let mut f =
+            BufWriter::with_capacity(1 << 20, File::create(&tmp).map_err(|e| err(&tmp, e))?);
+        serde_json::to_writer(&mut f, checkpoint).map_err(|e| err(&tmp, e))?;
+        let f = f.into_inner().map_err(|e| err(&tmp, e.into_error()))?;
         f.sync_all().map_err(|e| err(&tmp, e))?;
     }
     fs::rename(&tmp, &path).map_err(|e| err(&path, e))?;
