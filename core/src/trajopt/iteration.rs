@@ -111,13 +111,33 @@ pub fn optimize_iteration(
         mu: &t.mu,
         mu_x: &t.mu_x,
     });
-    let (pass, mean_pass_mu) = regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params)?;
+    let (mut pass, mut mean_pass_mu) =
+        regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, 0.0)?;
     timings.mean_pass = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
     let merit = Merit { cost, q, factors: &factors, policy: source.map(|s| (s, lambda)) };
-    let step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
+    let mut step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
     timings.line_search = clock.elapsed().as_secs_f64();
+    // No α improved the Lagrangian: the local model's step is too long or its feedback too
+    // stiff. Retry with a growing Levenberg–Marquardt μ, as iLQG does.
+    let mut retry_mu = 1e-3 * mean_control_curvature(&quad);
+    for _ in 0..params.line_search_retries {
+        retry_mu = retry_mu.max(10.0 * mean_pass_mu);
+        if step.alpha > 0.0 || !(retry_mu > 0.0 && retry_mu <= params.mu_max) {
+            break;
+        }
+        let clock = Instant::now();
+        (pass, mean_pass_mu) =
+            regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, retry_mu)?;
+        timings.mean_pass += clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
+        let trials = step.trials;
+        step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
+        step.trials += trials;
+        timings.line_search += clock.elapsed().as_secs_f64();
+        retry_mu *= 10.0;
+    }
 
     let clock = Instant::now();
     let moved = step.alpha > 0.0;
@@ -233,9 +253,10 @@ fn regularized_mean_pass(
     q: &TrajectoryDistribution,
     pull: Option<&PolicyPull<'_>>,
     params: &TrajOptParams,
+    mu_start: f64,
 ) -> Result<(MeanPass, f64)> {
     let mut ws = MeanPassWorkspace::new(q.state_dim(), q.action_dim());
-    let mut mu = 0.0;
+    let mut mu = mu_start;
     loop {
         match mean_pass(lin, quad, q.x_hat(), q.u_hat(), pull, mu, &mut ws) {
             Ok(pass) => return Ok((pass, mu)),
@@ -251,6 +272,15 @@ fn regularized_mean_pass(
             }
         }
     }
+}
+
+/// The mean of the diagonal of ℓ_uu over every time step: the scale of the retry μ.
+fn mean_control_curvature(quad: &crate::quadratic_cost::QuadraticCost) -> f64 {
+    let terms = quad.terms();
+    let (sum, count) = terms.iter().fold((0.0, 0usize), |(s, c), d| {
+        (s + d.l_uu.diagonal().iter().map(|v| v.abs()).sum::<f64>(), c + d.l_uu.nrows())
+    });
+    if count == 0 { 0.0 } else { sum / count as f64 }
 }
 
 fn check_dims(n: usize, m: usize, dynamics: &dyn Dynamics, cost: &dyn Cost) -> Result<()> {

@@ -43,6 +43,12 @@ pub struct TrajOptParams {
     /// The step sizes α of the line search on the Lagrangian, tried in order, each in (0, 1].
     /// If none improves the Lagrangian, the nominal is kept (α = 0). Default 1, 1/2, …, 1/1024.
     pub alphas: Vec<f64>,
+    /// Levenberg–Marquardt retries of the mean pass when no α improves the Lagrangian: each
+    /// retry adds μ·I to H = Q_uu + λA⁻¹, starting at 10⁻³ times the mean diagonal of the
+    /// cost's ℓ_uu and growing ×10, which shortens the step and softens the feedback where the
+    /// local model is poor (a nominal at a kink of the dynamics, or a step far outside the
+    /// model's validity). 0 keeps the nominal at the first failed line search. Default 6.
+    pub line_search_retries: usize,
     /// K/A iterations per time step in the covariance pass (Eq. 7 then Eq. 8), at most.
     /// Default 5.
     pub inner_iterations: usize,
@@ -67,6 +73,7 @@ impl Default for TrajOptParams {
             mu_max: 1e10,
             mu_factor: 10.0,
             alphas: (0..=10).map(|i| 0.5f64.powi(i)).collect(),
+            line_search_retries: 6,
             inner_iterations: 5,
             inner_tolerance: 1e-9,
             outer_iterations: 2,
