@@ -3,8 +3,9 @@
 //!
 //! Run: `cargo bench -p cgps-core --bench fit` (`FIT_BENCH_REPS`, default 3, repetitions per
 //! thread count). Prints, per run, the wall time and the on-CPU time of every pool thread (the
-//! machine is shared, so wall time also counts the time other jobs held the cores), the best
-//! of the repetitions, the speed-up, and whether all runs gave the same θ bit for bit.
+//! machine is shared, so wall time also counts the time other jobs held the cores), the
+//! minimum and median of the repetitions, the speed-up, and whether all runs gave the same θ
+//! bit for bit.
 
 use std::time::Instant;
 
@@ -61,10 +62,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let reps: usize =
         std::env::var("FIT_BENCH_REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("load average: {}", load.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
     let mut results = Vec::new();
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
-        let mut best: Option<Run> = None;
+        let mut runs: Vec<Run> = Vec::new();
         for _ in 0..reps {
             let mut policy = initial.clone();
             let cpu_before = pool_cpu_seconds(&pool);
@@ -86,40 +89,65 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 report.termination,
             );
             let run = Run { wall, cpu_total: cpu.iter().sum(), theta: policy.params() };
-            if let Some(b) = &best
-                && b.theta.iter().zip(run.theta.iter()).any(|(x, y)| x.to_bits() != y.to_bits())
+            if let Some(first) = runs.first()
+                && first.theta.iter().zip(run.theta.iter()).any(|(x, y)| x.to_bits() != y.to_bits())
             {
                 return Err("repetitions gave different θ".into());
             }
-            best = Some(match best {
-                Some(b) => Run {
-                    wall: b.wall.min(run.wall),
-                    cpu_total: b.cpu_total.min(run.cpu_total),
-                    ..b
-                },
-                None => run,
-            });
+            runs.push(run);
         }
-        if let Some(b) = best {
-            println!(
-                "threads {threads}: best of {reps}: wall {:.3} s, on-CPU {:.3} s (sum over threads)",
-                b.wall, b.cpu_total
-            );
-            results.push(b);
-        }
+        let summary = Summary::of(runs).ok_or("FIT_BENCH_REPS must be at least 1")?;
+        println!(
+            "threads {threads}, {reps} runs: wall min {:.3} s, median {:.3} s; on-CPU (sum over \
+             threads) min {:.3} s, median {:.3} s; fastest run had {:.0}% of {threads} core(s)",
+            summary.wall.0,
+            summary.wall.1,
+            summary.cpu.0,
+            summary.cpu.1,
+            100.0 * summary.fastest.cpu_total / (threads as f64 * summary.fastest.wall),
+        );
+        results.push(summary);
     }
     let identical = results[0]
+        .fastest
         .theta
         .iter()
-        .zip(results[1].theta.iter())
+        .zip(results[1].fastest.theta.iter())
         .all(|(a, b)| a.to_bits() == b.to_bits());
+    // The summed on-CPU time of the 2-thread runs against the 1-thread runs': equal means the
+    // two threads do exactly the one thread's work, so two free cores would halve the wall
+    // time up to the balance of the 98 chunks.
+    let cpu_ratio = results[1].cpu.0 / results[0].cpu.0;
     println!(
-        "speed-up on 2 threads: {:.2}x wall (best 1-thread wall / best 2-thread wall); \
-         on-CPU 2 threads / 1 thread: {:.3}; θ bitwise identical: {identical}",
-        results[0].wall / results[1].wall,
-        results[1].cpu_total / results[0].cpu_total,
+        "speed-up on 2 threads: {:.2}x wall (min 1-thread wall / min 2-thread wall); \
+         on-CPU 2 threads / 1 thread: {cpu_ratio:.3}, so on two free cores 2 / {cpu_ratio:.3} = \
+         {:.2}x; θ bitwise identical: {identical}",
+        results[0].wall.0 / results[1].wall.0,
+        2.0 / cpu_ratio,
     );
     Ok(())
+}
+
+/// The runs of one thread count: (min, median) wall and summed on-CPU time, s, and the run
+/// with the smallest wall time.
+struct Summary {
+    wall: (f64, f64),
+    cpu: (f64, f64),
+    fastest: Run,
+}
+
+impl Summary {
+    fn of(mut runs: Vec<Run>) -> Option<Summary> {
+        let min_median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            (v[0], v[v.len() / 2])
+        };
+        let wall = min_median(runs.iter().map(|r| r.wall).collect());
+        let cpu = min_median(runs.iter().map(|r| r.cpu_total).collect());
+        runs.sort_by(|a, b| a.wall.total_cmp(&b.wall));
+        let fastest = runs.into_iter().next()?;
+        Some(Summary { wall, cpu, fastest })
+    }
 }
 
 /// One timed fit: wall time, on-CPU time summed over the pool's threads, and the result.
