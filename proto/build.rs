@@ -12,10 +12,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out_dir = PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(out_dir.join("cgps_v1_descriptor.bin"), compiler.encode_file_descriptor_set())?;
     // The two bulk messages have a hand-written codec (src/packed.rs); the wire format is the
-    // one declared in the .proto.
+    // one declared in the .proto. The services' gRPC codec reserves each message's length
+    // before encoding it (src/codec.rs).
     tonic_prost_build::configure()
         .build_client(true)
         .build_server(true)
+        .codec_path("crate::codec::ReservingCodec")
         .extern_path(".cgps.v1.TrajectoryDistribution", "crate::packed::TrajectoryDistribution")
         .extern_path(".cgps.v1.StateSamples", "crate::packed::StateSamples")
         .compile_fds(fds)?;
