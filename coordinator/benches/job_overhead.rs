@@ -2,7 +2,9 @@
 //! it, decode it on the worker, encode the result, send it back, decode and check it, and the
 //! scheduler's bookkeeping — with no compute (the worker echoes a real-sized result).
 //!
-//! It also prints, single-threaded, the CPU time of every conversion on the job's path, so the
+//! It also prints the process's on-CPU time per job, the same bytes sent back and forth over a
+//! plain TCP connection on loopback (the transport's floor on this machine, measured in the
+//! same run) and, single-threaded, the CPU time of every conversion on the job's path, so the
 //! round trip can be compared with the work it contains.
 //!
 //! `cargo bench -p cgps-coordinator --bench job_overhead`
@@ -12,11 +14,14 @@ mod common;
 use std::sync::Arc;
 use std::time::Instant;
 
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
 use cgps_core::cgps::{TrajectoryJob, TrajectoryResult};
 use cgps_proto::pb;
 use cgps_worker::JobRunner;
 use common::{
-    EchoRunner, SAMPLES, WALKER, scheduler_with_workers, walker_job, walker_policy, walker_q,
+    EchoRunner, SAMPLES, WALKER, load_average, process_cpu_seconds, scheduler_with_workers,
+    walker_job, walker_policy, walker_q,
 };
 use prost::Message;
 
@@ -66,6 +71,43 @@ fn steps(job: &TrajectoryJob) -> Vec<(&'static str, f64)> {
     ]
 }
 
+/// Best and median of `times` after the first `warm_up` (connection set-up, allocator warm-up).
+fn best_and_median(times: &[f64], warm_up: usize) -> (f64, f64) {
+    let mut steady = times[warm_up..].to_vec();
+    steady.sort_by(f64::total_cmp);
+    (steady[0], steady[steady.len() / 2])
+}
+
+/// `request` bytes one way and `response` bytes back over one loopback TCP connection (with
+/// `TCP_NODELAY`), `rounds` times: the time of each exchange, seconds.
+async fn plain_tcp_exchanges(request: usize, response: usize, rounds: usize) -> Vec<f64> {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let server = tokio::spawn(async move {
+        let (mut s, _) = listener.accept().await.expect("accept");
+        s.set_nodelay(true).expect("nodelay");
+        let (mut inbox, outbox) = (vec![0u8; request], vec![1u8; response]);
+        while s.read_exact(&mut inbox).await.is_ok() {
+            if s.write_all(&outbox).await.is_err() {
+                break;
+            }
+        }
+    });
+    let mut c = tokio::net::TcpStream::connect(addr).await.expect("connect");
+    c.set_nodelay(true).expect("nodelay");
+    let (outbox, mut inbox) = (vec![2u8; request], vec![0u8; response]);
+    let mut times = Vec::with_capacity(rounds);
+    for _ in 0..rounds {
+        let start = Instant::now();
+        c.write_all(&outbox).await.expect("send");
+        c.read_exact(&mut inbox).await.expect("receive");
+        times.push(start.elapsed().as_secs_f64());
+    }
+    drop(c);
+    let _ = server.await;
+    times
+}
+
 fn main() {
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
     rt.block_on(async {
@@ -76,23 +118,31 @@ fn main() {
         let job_bytes = pb::TrajectoryJob::from(&walker_job(0, 0, &q, &policy)).encoded_len();
         let rounds = 60;
         let mut times = Vec::with_capacity(rounds);
+        let mut cpu = 0.0;
+        let mut last = Vec::new();
         for k in 0..rounds as u64 {
             let job = walker_job(k, 0, &q, &policy);
+            let cpu_start = process_cpu_seconds();
             let start = Instant::now();
             let results = scheduler.run_jobs("bench", &spec, vec![job], &mut cancel).await.expect("job ran");
             times.push(start.elapsed().as_secs_f64());
+            if k >= 10 {
+                cpu += process_cpu_seconds() - cpu_start;
+            }
             assert_eq!(results.len(), 1);
+            last = results;
         }
+        let result_bytes = pb::TrajectoryResult::from(&last[0]).encoded_len();
         // The first rounds include connection set-up and allocator warm-up.
-        let steady = &mut times[10..];
-        steady.sort_by(f64::total_cmp);
-        let median = steady[steady.len() / 2];
-        let best = steady[0];
+        let (best, median) = best_and_median(&times, 10);
         let (t, n, m) = WALKER;
-        println!("walker job: T = {t}, n = {n}, m = {m}, {SAMPLES} samples/step; job message {:.2} MB, result ~{:.2} MB",
-            job_bytes as f64 / 1e6, (job_bytes as f64 + (t * SAMPLES * n * 8) as f64) / 1e6);
-        println!("coordinator overhead per job (round trip, no compute): median {:.2} ms, best {:.2} ms over {} jobs",
-            median * 1e3, best * 1e3, steady.len());
+        println!("walker job: T = {t}, n = {n}, m = {m}, {SAMPLES} samples/step; job message {:.2} MB, result {:.2} MB; load average {}",
+            job_bytes as f64 / 1e6, result_bytes as f64 / 1e6, load_average());
+        println!("coordinator overhead per job (round trip, no compute): median {:.2} ms, best {:.2} ms over {} jobs; on-CPU {:.2} ms per job (all threads)",
+            median * 1e3, best * 1e3, rounds - 10, cpu / (rounds - 10) as f64 * 1e3);
+        let (tcp_best, tcp_median) = best_and_median(&plain_tcp_exchanges(job_bytes, result_bytes, rounds).await, 10);
+        println!("the same bytes over plain TCP on loopback (the transport's floor): median {:.2} ms, best {:.2} ms",
+            tcp_median * 1e3, tcp_best * 1e3);
         let _ = stop.send(true);
         let steps = steps(&walker_job(0, 0, &q, &policy));
         let total: f64 = steps.iter().map(|s| s.1).sum();
