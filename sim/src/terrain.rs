@@ -8,19 +8,14 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Result, invalid};
 
 /// How the ground of one condition is shaped.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TerrainSpec {
     /// Flat ground at height 0.
+    #[default]
     Flat,
     /// Seeded random piecewise-linear ground.
     Uneven(UnevenTerrainParams),
-}
-
-impl Default for TerrainSpec {
-    fn default() -> Self {
-        Self::Flat
-    }
 }
 
 /// Parameters of a random piecewise-linear terrain.
