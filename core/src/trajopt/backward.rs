@@ -209,11 +209,11 @@ pub(crate) fn build_q(
     f_u.transpose_to(&mut ws.f_u_t);
     ws.q_x.gemv(1.0, &ws.f_x_t, &ws.vd, 1.0);
     ws.q_u.gemv(1.0, &ws.f_u_t, &ws.vd, 1.0);
-    ws.v_f_x.gemm(1.0, &ws.v_xx, f_x, 0.0);
-    ws.q_xx.gemm(1.0, &ws.f_x_t, &ws.v_f_x, 1.0);
-    ws.q_ux.gemm(1.0, &ws.f_u_t, &ws.v_f_x, 1.0);
-    ws.v_f_u.gemm(1.0, &ws.v_xx, f_u, 0.0);
-    ws.q_uu.gemm(1.0, &ws.f_u_t, &ws.v_f_u, 1.0);
+    dense::gemm_into(1.0, &ws.v_xx, f_x, 0.0, &mut ws.v_f_x);
+    dense::gemm_into(1.0, &ws.f_x_t, &ws.v_f_x, 1.0, &mut ws.q_xx);
+    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_x, 1.0, &mut ws.q_ux);
+    dense::gemm_into(1.0, &ws.v_xx, f_u, 0.0, &mut ws.v_f_u);
+    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_u, 1.0, &mut ws.q_uu);
     dense::symmetrize(&mut ws.q_xx);
     dense::symmetrize(&mut ws.q_uu);
 }
@@ -239,7 +239,7 @@ fn value_update(
     ws.v_x.copy_from(&ws.q_x);
     ws.v_x.gemv(1.0, &ws.k_t, &ws.w_u, 1.0);
     ws.v_x.gemv(1.0, &ws.q_ux_t, k, 1.0);
-    ws.p.gemm(1.0, &ws.k_t, &ws.w, 0.0);
+    dense::gemm_into(1.0, &ws.k_t, &ws.w, 0.0, &mut ws.p);
     ws.v_xx.copy_from(&ws.q_xx);
     dense::add_with_transpose(&mut ws.v_xx, &ws.p);
     if let Some(p) = pull {
@@ -248,7 +248,7 @@ fn value_update(
         ws.diff -= &p.mu_x[t];
         ws.diff.transpose_to(&mut ws.diff_t);
         dense::gemm_small(1.0, &p.a_inv[t], &ws.diff, 0.0, &mut ws.a_inv_diff);
-        ws.v_xx.gemm(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0);
+        dense::gemm_into(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0, &mut ws.v_xx);
         // k − δμ = k − (μπ − û).
         ws.mu_gap.copy_from(k);
         ws.mu_gap -= &p.mu[t];

@@ -197,16 +197,16 @@ pub fn forward_s(
     for t in 0..s_cov.len() - 1 {
         let (f_x, f_u) = (&lin.f_x()[t], &lin.f_u()[t]);
         ws.closed.copy_from(f_x);
-        ws.closed.gemm(1.0, f_u, &big_k[t], 1.0);
+        dense::gemm_into(1.0, f_u, &big_k[t], 1.0, &mut ws.closed);
         let (done, rest) = s_cov.split_at_mut(t + 1);
-        ws.closed_s.gemm(1.0, &ws.closed, &done[t], 0.0);
+        dense::gemm_into(1.0, &ws.closed, &done[t], 0.0, &mut ws.closed_s);
         ws.closed.transpose_to(&mut ws.closed_t);
         f_u.transpose_to(&mut ws.f_u_t);
-        ws.f_u_a.gemm(1.0, f_u, &a_cov[t], 0.0);
+        dense::gemm_into(1.0, f_u, &a_cov[t], 0.0, &mut ws.f_u_a);
         let next = &mut rest[0];
         next.copy_from(&lin.noise()[t]);
-        next.gemm(1.0, &ws.closed_s, &ws.closed_t, 1.0);
-        next.gemm(1.0, &ws.f_u_a, &ws.f_u_t, 1.0);
+        dense::gemm_into(1.0, &ws.closed_s, &ws.closed_t, 1.0, next);
+        dense::gemm_into(1.0, &ws.f_u_a, &ws.f_u_t, 1.0, next);
         dense::symmetrize(next);
     }
 }
@@ -289,11 +289,11 @@ fn build_q(
     let (f_x, f_u) = (&lin.f_x()[t], &lin.f_u()[t]);
     f_x.transpose_to(&mut ws.f_x_t);
     f_u.transpose_to(&mut ws.f_u_t);
-    ws.v_f_x.gemm(1.0, &ws.v_xx, f_x, 0.0);
-    ws.q_xx.gemm(1.0, &ws.f_x_t, &ws.v_f_x, 1.0);
-    ws.q_ux.gemm(1.0, &ws.f_u_t, &ws.v_f_x, 1.0);
-    ws.v_f_u.gemm(1.0, &ws.v_xx, f_u, 0.0);
-    ws.q_uu.gemm(1.0, &ws.f_u_t, &ws.v_f_u, 1.0);
+    dense::gemm_into(1.0, &ws.v_xx, f_x, 0.0, &mut ws.v_f_x);
+    dense::gemm_into(1.0, &ws.f_x_t, &ws.v_f_x, 1.0, &mut ws.q_xx);
+    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_x, 1.0, &mut ws.q_ux);
+    dense::gemm_into(1.0, &ws.v_xx, f_u, 0.0, &mut ws.v_f_u);
+    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_u, 1.0, &mut ws.q_uu);
     dense::symmetrize(&mut ws.q_xx);
     dense::symmetrize(&mut ws.q_uu);
 }
@@ -407,7 +407,7 @@ fn value_update(
         ws.stacked_left.columns_mut(m, m).copy_from(&ws.diff_t);
         ws.stacked_right.rows_mut(m, m).copy_from(&ws.a_inv_diff);
     }
-    ws.p.gemm(1.0, &ws.stacked_left, &ws.stacked_right, 0.0);
+    dense::gemm_into(1.0, &ws.stacked_left, &ws.stacked_right, 0.0, &mut ws.p);
     ws.v_xx.copy_from(&ws.q_xx);
     dense::add_with_transpose(&mut ws.v_xx, &ws.p);
 }
