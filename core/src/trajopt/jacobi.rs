@@ -38,8 +38,8 @@ fn round_robin_pair(round: usize, k: usize, np: usize) -> (usize, usize) {
 /// input equals `vectors · diag(values) · vectorsᵀ`.
 ///
 /// Jacobi is used instead of a QR-based solver because it reaches full relative accuracy on
-/// the small matrices of Eq. 8, runs without allocating, and converges in one or two sweeps
-/// when the input is nearly diagonal (a warm start, see [`super::eq8::Eq8Solver`]). Returns
+/// the small matrices of Eq. 8, runs without allocating, and needs fewer sweeps the closer the
+/// input is to diagonal (a warm start, see [`super::eq8::Eq8Solver`]). Returns
 /// `false` if the sweeps did not reduce the off-diagonal mass to roundoff (not expected for
 /// finite input).
 ///
