@@ -121,14 +121,16 @@ impl TrajectoryDistribution {
         check::count("big_k", &p.big_k, horizon)?;
         check::count("a_cov", &p.a_cov, horizon)?;
         check::count("s_cov", &p.s_cov, horizon)?;
+        // One factorization buffer for all 2T definiteness tests.
+        let mut definiteness = check::Definiteness::new();
         for t in 0..horizon {
             check::vector(|| format!("x_hat[{t}]"), &p.x_hat[t], n)?;
             check::vector(|| format!("u_hat[{t}]"), &p.u_hat[t], m)?;
             check::matrix(|| format!("big_k[{t}]"), &p.big_k[t], m, n)?;
             check::matrix(|| format!("a_cov[{t}]"), &p.a_cov[t], m, m)?;
             check::matrix(|| format!("s_cov[{t}]"), &p.s_cov[t], n, n)?;
-            check::spd("a_cov", t, &p.a_cov[t])?;
-            check::psd("s_cov", t, &p.s_cov[t])?;
+            definiteness.spd("a_cov", t, &p.a_cov[t])?;
+            definiteness.psd("s_cov", t, &p.s_cov[t])?;
         }
         Ok(Self {
             x_hat: p.x_hat,
