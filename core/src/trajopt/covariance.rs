@@ -133,7 +133,7 @@ impl CovarianceWorkspace {
             closed_t: z(n, n),
             f_u_a: z(n, m),
             s_prev: vec![z(n, n); horizon],
-            eq8: Eq8Solver::new(m),
+            eq8: Eq8Solver::for_positive_definite_m(m),
         }
     }
 }

@@ -67,6 +67,8 @@ pub struct Eq8Solver {
     /// Warm starts since the last cold solve: products of rotations slowly lose
     /// orthogonality, so the chain is restarted every [`Self::MAX_CHAIN`] solves.
     chain: usize,
+    /// Whether M is known to be positive definite (see [`Self::for_positive_definite_m`]).
+    m_positive_definite: bool,
 }
 
 impl Eq8Solver {
@@ -86,7 +88,16 @@ impl Eq8Solver {
             basis: DMatrix::zeros(dim, dim),
             warm: false,
             chain: 0,
+            m_positive_definite: false,
         }
+    }
+
+    /// Buffers for m×m problems whose M the caller keeps positive definite (the covariance
+    /// pass floors Σπ). An eigenvalue of C = LᵀML below the eigensolver's resolution of a few
+    /// ε·‖C‖ is then round-off of a positive one, and is taken at that resolution; [`Self::new`]
+    /// instead reports it, since for λ > 1 a singular M makes A singular.
+    pub fn for_positive_definite_m(dim: usize) -> Self {
+        Self { m_positive_definite: true, ..Self::new(dim) }
     }
 
     /// Factors Q = L Lᵀ; an error names the time step `t` when Q is not positive definite.
@@ -145,12 +156,15 @@ impl Eq8Solver {
             self.chain = 0;
         }
         let scale = self.values.amax().max(f64::MIN_POSITIVE);
+        // The eigenvalues carry an absolute round-off of a few ε·‖C‖: with an ill-conditioned C
+        // a small eigenvalue of a positive definite M can come out as zero or slightly negative.
+        let resolution = if self.m_positive_definite { 64.0 * f64::EPSILON * scale } else { 0.0 };
         for i in 0..self.b.len() {
             let c_i = self.values[i];
             if c_i < -1e-9 * scale {
                 return Err(CoreError::NotPositiveDefinite { what: "m (Eq. 8)".into(), t });
             }
-            self.b[i] = positive_root(lambda, c_i);
+            self.b[i] = positive_root(lambda, c_i.max(resolution));
             if !(self.b[i] > 0.0 && self.b[i].is_finite()) {
                 return Err(CoreError::NotPositiveDefinite { what: "a_cov (Eq. 8)".into(), t });
             }
@@ -177,6 +191,38 @@ mod tests {
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         });
         &b * b.transpose() + DMatrix::identity(n, n) * shift
+    }
+
+    #[test]
+    fn an_ill_conditioned_m_at_large_lambda_still_gives_a_positive_definite_a() {
+        // M positive definite with eigenvalues 1e10 and 1e-7 in a rotated basis: the small
+        // eigenvalue of C = LᵀML is below the eigensolver's resolution (a few ε·1e10), and
+        // came out as zero or negative, which at λ > 1 made b = 0 and A singular.
+        let q = DMatrix::identity(2, 2);
+        let mut solver = Eq8Solver::for_positive_definite_m(2);
+        solver.factor(&q, 0).expect("factor");
+        let (mut a, mut a_inv) = (DMatrix::zeros(2, 2), DMatrix::zeros(2, 2));
+        for k in 1..40 {
+            let angle = 0.077 * k as f64;
+            let r = DMatrix::from_row_slice(
+                2,
+                2,
+                &[angle.cos(), -angle.sin(), angle.sin(), angle.cos()],
+            );
+            let m =
+                &r * DMatrix::from_diagonal(&DVector::from_vec(vec![1e10, 1e-7])) * r.transpose();
+            for lambda in [2.0, 1e4] {
+                solver.forget_warm_start();
+                solver.solve_into(&m, lambda, 0, &mut a, &mut a_inv).expect("Eq. 8 solved");
+                let e = a.clone().symmetric_eigen().eigenvalues;
+                assert!(e.min() > 0.0, "A positive definite at λ = {lambda}: {e:?}");
+                // The large direction is solved to full relative accuracy.
+                let v = r.column(0).into_owned();
+                let b = (v.transpose() * &a * &v)[(0, 0)];
+                let expected = positive_root(lambda, 1e10);
+                assert!((b - expected).abs() < 1e-9 * expected, "λ = {lambda}: {b} vs {expected}");
+            }
+        }
     }
 
     #[test]
