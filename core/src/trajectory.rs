@@ -1,5 +1,7 @@
 //! The linear-Gaussian trajectory distribution q(τ) of Section 3.1.
 
+use std::sync::Arc;
+
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -60,15 +62,24 @@ impl InitialState {
 /// Time steps are `t = 0..T`: T states x_0..x_{T−1} and T actions, the cost being
 /// Σ_t ℓ_t(x_t, u_t). Every field is checked at construction (shapes, finiteness, A_t SPD,
 /// S_t PSD), so a value of this type is always usable by the solvers.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "TrajectoryParts", into = "TrajectoryParts")]
+///
+/// A value is immutable, and its fields are shared behind an `Arc`: a clone costs a
+/// reference count, not a copy. Making one job per condition clones every q_i (a walker q_i is
+/// 2 MB in 2,500 vectors and matrices), and each job only reads it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(try_from = "TrajectoryParts")]
 pub struct TrajectoryDistribution {
-    x_hat: Vec<DVector<f64>>,
-    u_hat: Vec<DVector<f64>>,
-    big_k: Vec<DMatrix<f64>>,
-    a_cov: Vec<DMatrix<f64>>,
-    s_cov: Vec<DMatrix<f64>>,
-    initial: InitialState,
+    parts: Arc<TrajectoryParts>,
+}
+
+/// Serialized as its [`TrajectoryParts`], field for field, without copying them first.
+impl Serialize for TrajectoryDistribution {
+    fn serialize<S: serde::Serializer>(
+        &self,
+        serializer: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        self.parts.serialize(serializer)
+    }
 }
 
 /// The unchecked fields of a [`TrajectoryDistribution`], for building one or taking it apart.
@@ -132,75 +143,64 @@ impl TrajectoryDistribution {
             definiteness.spd("a_cov", t, &p.a_cov[t])?;
             definiteness.psd("s_cov", t, &p.s_cov[t])?;
         }
-        Ok(Self {
-            x_hat: p.x_hat,
-            u_hat: p.u_hat,
-            big_k: p.big_k,
-            a_cov: p.a_cov,
-            s_cov: p.s_cov,
-            initial: p.initial,
-        })
+        Ok(Self { parts: Arc::new(p) })
     }
 
     /// Takes the distribution apart, e.g. to modify it and rebuild it with [`Self::new`].
+    ///
+    /// Moves the fields out if this is the only handle on them, and copies them otherwise.
     pub fn into_parts(self) -> TrajectoryParts {
-        TrajectoryParts {
-            x_hat: self.x_hat,
-            u_hat: self.u_hat,
-            big_k: self.big_k,
-            a_cov: self.a_cov,
-            s_cov: self.s_cov,
-            initial: self.initial,
-        }
+        Arc::unwrap_or_clone(self.parts)
     }
 
     /// The horizon T.
     pub fn horizon(&self) -> usize {
-        self.x_hat.len()
+        self.parts.x_hat.len()
     }
 
     /// The state dimension n.
     pub fn state_dim(&self) -> usize {
-        self.initial.mean().len()
+        self.parts.initial.mean().len()
     }
 
     /// The action dimension m.
     pub fn action_dim(&self) -> usize {
-        self.u_hat[0].len()
+        self.parts.u_hat[0].len()
     }
 
     /// Nominal states x̂_t.
     pub fn x_hat(&self) -> &[DVector<f64>] {
-        &self.x_hat
+        &self.parts.x_hat
     }
 
     /// Nominal actions û_t.
     pub fn u_hat(&self) -> &[DVector<f64>] {
-        &self.u_hat
+        &self.parts.u_hat
     }
 
     /// Feedback gains K_t (m×n).
     pub fn big_k(&self) -> &[DMatrix<f64>] {
-        &self.big_k
+        &self.parts.big_k
     }
 
     /// Conditional action covariances A_t (m×m).
     pub fn a_cov(&self) -> &[DMatrix<f64>] {
-        &self.a_cov
+        &self.parts.a_cov
     }
 
     /// State marginal covariances S_t (n×n).
     pub fn s_cov(&self) -> &[DMatrix<f64>] {
-        &self.s_cov
+        &self.parts.s_cov
     }
 
     /// The initial-state distribution.
     pub fn initial(&self) -> &InitialState {
-        &self.initial
+        &self.parts.initial
     }
 
     /// The mean action of q(u_t | x): û_t + K_t (x − x̂_t).
     pub fn action_mean(&self, t: usize, x: &DVector<f64>) -> DVector<f64> {
-        &self.u_hat[t] + &self.big_k[t] * (x - &self.x_hat[t])
+        let p = &self.parts;
+        &p.u_hat[t] + &p.big_k[t] * (x - &p.x_hat[t])
     }
 }
