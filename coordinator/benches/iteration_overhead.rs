@@ -16,11 +16,10 @@ mod common;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use cgps_coordinator::checkpoint::{self, CHECKPOINT_VERSION, Checkpoint};
-use cgps_coordinator::events::RunState;
+use cgps_coordinator::checkpoint;
 use cgps_core::cgps::{Cgps, CgpsConfig};
 use cgps_core::policy::PolicyConfig;
-use common::{SAMPLES, WALKER, scheduler_with_workers, walker_q};
+use common::{SAMPLES, WALKER, bench_checkpoint, scheduler_with_workers, walker_q};
 
 const CONDITIONS: usize = 64;
 const WORKERS: usize = 8;
@@ -68,16 +67,7 @@ fn main() {
         }
         let _ = stop.send(true);
         let dir = tempfile::tempdir().expect("temp dir");
-        let ck = Checkpoint {
-            version: CHECKPOINT_VERSION,
-            run_id: "bench".into(),
-            config_toml: String::new(),
-            created_unix_ms: 0,
-            state: RunState::Running,
-            error: String::new(),
-            events: Vec::new(),
-            cgps: Some(cgps),
-        };
+        let ck = bench_checkpoint(cgps);
         let start = Instant::now();
         checkpoint::write(dir.path(), &ck).expect("checkpoint written");
         let written = start.elapsed().as_secs_f64();

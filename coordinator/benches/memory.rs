@@ -13,11 +13,10 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
-use cgps_coordinator::checkpoint::{self, CHECKPOINT_VERSION, Checkpoint};
-use cgps_coordinator::events::RunState;
+use cgps_coordinator::checkpoint;
 use cgps_core::cgps::{Cgps, CgpsConfig, Evaluation};
 use cgps_core::policy::PolicyConfig;
-use common::{WALKER, peak_rss_mib, scheduler_with_workers, walker_q};
+use common::{WALKER, bench_checkpoint, peak_rss_mib, scheduler_with_workers, walker_q};
 
 const CONDITIONS: usize = 16;
 
@@ -55,16 +54,7 @@ fn main() {
             .await
             .expect("blocking step");
             phases.push((format!("iteration {k}: policy fit and duals"), peak_rss_mib()));
-            let ck = Checkpoint {
-                version: CHECKPOINT_VERSION,
-                run_id: "bench".into(),
-                config_toml: String::new(),
-                created_unix_ms: 0,
-                state: RunState::Running,
-                error: String::new(),
-                events: Vec::new(),
-                cgps: Some(cgps),
-            };
+            let ck = bench_checkpoint(cgps);
             let data_dir = dir.path().to_path_buf();
             let (ck, written) = tokio::task::spawn_blocking(move || {
                 let r = checkpoint::write(&data_dir, &ck);

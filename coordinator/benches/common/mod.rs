@@ -174,3 +174,17 @@ pub fn load_average() -> String {
         .and_then(|s| s.split_whitespace().next().map(str::to_string))
         .unwrap_or_else(|| "unknown".into())
 }
+
+/// A checkpoint of `cgps` as the driver writes it, for the benchmarks that time or measure it.
+pub fn bench_checkpoint(cgps: cgps_core::cgps::Cgps) -> cgps_coordinator::checkpoint::Checkpoint {
+    cgps_coordinator::checkpoint::Checkpoint {
+        version: cgps_coordinator::checkpoint::CHECKPOINT_VERSION,
+        run_id: "bench".into(),
+        config_toml: String::new(),
+        created_unix_ms: 0,
+        state: cgps_coordinator::events::RunState::Running,
+        error: String::new(),
+        events: Vec::new(),
+        cgps: Some(cgps),
+    }
+}
