@@ -205,12 +205,12 @@ async fn iterate(
     let spec = Arc::new(handle.config.task_spec_json());
     let mut cancel = handle.cancel_signal();
     let iteration_span = |k: u64| tracing::info_span!("iteration", run = %handle.id, iteration = k);
-    // The results of the iteration whose jobs ran alongside the previous checkpoint.
-    let mut gathered: Option<Vec<TrajectoryResult>> = None;
+    // The results of the iteration whose jobs ran alongside the previous checkpoint, with
+    // that iteration's span (one span per iteration, whichever loop pass started it).
+    let mut gathered: Option<(Vec<TrajectoryResult>, tracing::Span)> = None;
     loop {
         let k = cgps.iteration();
-        let span = iteration_span(k);
-        let results = match gathered.take() {
+        let (results, span) = match gathered.take() {
             Some(r) => r,
             None => {
                 if cgps.is_finished() {
@@ -219,6 +219,7 @@ async fn iterate(
                 if *cancel.borrow() {
                     return (Some(cgps), Err(CoordinatorError::Cancelled));
                 }
+                let span = iteration_span(k);
                 let jobs = match cgps.jobs() {
                     Ok(j) => j,
                     Err(e) => return (Some(cgps), Err(e.into())),
@@ -229,7 +230,7 @@ async fn iterate(
                     .instrument(span.clone())
                     .await
                 {
-                    Ok(r) => r,
+                    Ok(r) => (r, span),
                     Err(e) => return (Some(cgps), Err(e)),
                 }
             }
@@ -260,14 +261,14 @@ async fn iterate(
                     checkpointed,
                     ctx.scheduler
                         .run_jobs(&handle.id, &spec, jobs, &mut cancel)
-                        .instrument(next_span)
+                        .instrument(next_span.clone())
                 );
                 let c = match written {
                     Ok(c) => c,
                     Err((c, e)) => return (c, Err(e)),
                 };
                 match ran {
-                    Ok(r) => gathered = Some(r),
+                    Ok(r) => gathered = Some((r, next_span)),
                     Err(e) => return (Some(c), Err(e)),
                 }
                 c
