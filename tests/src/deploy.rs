@@ -1,0 +1,393 @@
+//! The harness of `tests/deploy_entrypoint.rs`: paths, the Dockerfile reader, the rewrite of
+//! container addresses and paths to loopback ports and scratch directories, and the processes
+//! started from the deploy files' command lines.
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::procs::cgps_bin;
+use crate::yaml::{Yaml, parse_inline, unquote};
+
+// ------------------------------------------------------------------------------------------
+// Paths and the binary
+// ------------------------------------------------------------------------------------------
+
+/// The repository root (this crate lives in `tests/`).
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// A file under `deploy/`, read whole.
+pub fn deploy_file(rel: &str) -> String {
+    let path = repo().join("deploy").join(rel);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+}
+
+/// A scratch directory removed on drop (std only: this crate has no tempfile).
+pub struct Scratch(pub PathBuf);
+
+impl Scratch {
+    /// A new empty directory named after `tag`.
+    pub fn new(tag: &str) -> Self {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let dir =
+            std::env::temp_dir().join(format!("cgps-deploy-{tag}-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("creating a scratch directory");
+        Self(dir)
+    }
+
+    /// A path inside the directory.
+    pub fn path(&self, rel: &str) -> PathBuf {
+        self.0.join(rel)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A port that was free a moment ago on 127.0.0.1. The deploy files name fixed ports, and a
+/// process started from them cannot report back a port it chose itself, so each fixed port is
+/// replaced by one picked here (the window in which another process could take it is tiny).
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("binding 127.0.0.1:0")
+        .port()
+}
+
+// ------------------------------------------------------------------------------------------
+// Dockerfile
+// ------------------------------------------------------------------------------------------
+
+/// A Dockerfile split into instructions (continuation lines joined, comments dropped).
+pub fn dockerfile_instructions(text: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut current = String::new();
+    for line in text.lines() {
+        let trimmed = line.trim();
+        if trimmed.starts_with('#') || (current.is_empty() && trimmed.is_empty()) {
+            continue;
+        }
+        if let Some(head) = trimmed.strip_suffix('\\') {
+            current.push_str(head);
+            current.push(' ');
+            continue;
+        }
+        current.push_str(trimmed);
+        let (word, rest) = current.split_once(' ').unwrap_or((&current, ""));
+        out.push((word.to_uppercase(), rest.trim().to_string()));
+        current.clear();
+    }
+    out
+}
+
+/// The JSON list of strings of an exec-form instruction: `["cgps", "health", "..."]`.
+pub fn json_strings(text: &str) -> Vec<String> {
+    match parse_inline(text.trim()) {
+        Yaml::Seq(items) => items.iter().map(|s| s.str().to_string()).collect(),
+        other => panic!("expected an exec-form JSON list, found {other:?}"),
+    }
+}
+
+/// The instruction's argument, the last one wins as in Docker.
+pub fn last_instruction<'a>(instructions: &'a [(String, String)], word: &str) -> &'a str {
+    instructions
+        .iter()
+        .rev()
+        .find(|(w, _)| w == word)
+        .map(|(_, rest)| rest.as_str())
+        .unwrap_or_else(|| panic!("no {word} in deploy/Dockerfile"))
+}
+
+/// `ENV A=1 B=2` of the runtime stage (after the last `FROM`).
+pub fn dockerfile_env(instructions: &[(String, String)]) -> BTreeMap<String, String> {
+    let last_from = instructions.iter().rposition(|(w, _)| w == "FROM").expect("a FROM");
+    let mut env = BTreeMap::new();
+    for (_, rest) in instructions[last_from..].iter().filter(|(w, _)| w == "ENV") {
+        for pair in rest.split_whitespace() {
+            let (k, v) = pair.split_once('=').unwrap_or_else(|| panic!("ENV without `=`: {pair}"));
+            env.insert(k.to_string(), unquote(v));
+        }
+    }
+    env
+}
+
+// ------------------------------------------------------------------------------------------
+// From container to loopback
+// ------------------------------------------------------------------------------------------
+
+/// What a command line inside a container names that does not exist on this machine, mapped
+/// to what stands in for it here: each stack gets its own loopback ports and scratch paths.
+pub struct Loopback {
+    /// The coordinator's gRPC port.
+    pub coordinator_grpc: u16,
+    /// The coordinator's metrics port.
+    pub coordinator_metrics: u16,
+    /// The worker's gRPC port.
+    pub worker_grpc: u16,
+    /// The worker's metrics port.
+    pub worker_metrics: u16,
+    /// Nothing listens here: the OTLP endpoint goes nowhere, as when Jaeger is down.
+    pub otlp: u16,
+    /// Where the container paths (data volume, config, token file) are mapped.
+    pub scratch: Scratch,
+    /// The run config the stack's `cgps submit` sends.
+    pub run_config: PathBuf,
+}
+
+impl Loopback {
+    /// Fresh loopback ports and a scratch directory for one stack.
+    pub fn new(tag: &str) -> Self {
+        Self {
+            coordinator_grpc: free_port(),
+            coordinator_metrics: free_port(),
+            worker_grpc: free_port(),
+            worker_metrics: free_port(),
+            otlp: free_port(),
+            scratch: Scratch::new(tag),
+            run_config: repo().join("deploy/k8s/components/submit-example/run.toml"),
+        }
+    }
+
+    /// The (from, to) pairs, most specific first.
+    pub fn pairs(&self) -> Vec<(String, String)> {
+        let c = format!("127.0.0.1:{}", self.coordinator_grpc);
+        let w = format!("127.0.0.1:{}", self.worker_grpc);
+        vec![
+            ("0.0.0.0:50051".into(), c.clone()),
+            ("127.0.0.1:50051".into(), c.clone()),
+            ("cgps-coordinator:50051".into(), c.clone()),
+            ("coordinator:50051".into(), c),
+            ("0.0.0.0:9100".into(), format!("127.0.0.1:{}", self.coordinator_metrics)),
+            ("0.0.0.0:50052".into(), w.clone()),
+            ("127.0.0.1:50052".into(), w),
+            ("0.0.0.0:9101".into(), format!("127.0.0.1:{}", self.worker_metrics)),
+            ("jaeger:4317".into(), format!("127.0.0.1:{}", self.otlp)),
+            ("/etc/cgps/run/run.toml".into(), self.run_config.display().to_string()),
+            ("/etc/cgps/run.toml".into(), self.run_config.display().to_string()),
+            ("/etc/cgps/auth".into(), self.scratch.path("auth").display().to_string()),
+            ("/var/lib/cgps".into(), self.scratch.path("data").display().to_string()),
+        ]
+    }
+
+    /// `s` with every container address and path replaced by its stand-in.
+    pub fn rewrite(&self, s: &str) -> String {
+        let mut out = s.to_string();
+        for (from, to) in self.pairs() {
+            out = out.replace(&from, &to);
+        }
+        for leftover in ["0.0.0.0", "/var/lib/cgps", "/etc/cgps", "coordinator:", "jaeger:", "$("] {
+            assert!(
+                !out.contains(leftover),
+                "`{s}` still names `{leftover}` after the loopback rewrite"
+            );
+        }
+        out
+    }
+
+    /// [`Self::rewrite`] on every argument.
+    pub fn rewrite_all(&self, args: &[String]) -> Vec<String> {
+        args.iter().map(|a| self.rewrite(a)).collect()
+    }
+
+    /// [`Self::rewrite`] on every value.
+    pub fn rewrite_env(&self, env: &BTreeMap<String, String>) -> BTreeMap<String, String> {
+        env.iter().map(|(k, v)| (k.clone(), self.rewrite(v))).collect()
+    }
+
+    /// Writes `token` where the stack's token file is mapped.
+    pub fn write_token(&self, token: &str) {
+        let dir = self.scratch.path("auth");
+        std::fs::create_dir_all(&dir).expect("auth dir");
+        std::fs::write(dir.join("token"), token).expect("writing the token file");
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Processes
+// ------------------------------------------------------------------------------------------
+
+/// A long-running `cgps` process, killed on drop; its output goes to a log file.
+pub struct Running {
+    /// The name in failure messages.
+    pub name: String,
+    /// The process.
+    pub child: Child,
+    /// Its combined stdout and stderr.
+    pub log: PathBuf,
+}
+
+impl Running {
+    /// The log so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Panics, with the log, if the process has exited.
+    pub fn assert_alive(&mut self) {
+        if let Ok(Some(status)) = self.child.try_wait() {
+            panic!("{} exited with {status}; its log:\n{}", self.name, self.log_text());
+        }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A command with a clean environment: the deploy file's variables, and a PATH that finds
+/// `cgps` first (the image has it on PATH, so `sh -c "cgps ..."` must work the same way).
+pub fn command(argv: &[String], env: &BTreeMap<String, String>) -> Command {
+    let (program, args) = argv.split_first().expect("an empty command line");
+    let bin_dir = cgps_bin().parent().expect("binary has a directory").to_path_buf();
+    let path = format!("{}:/usr/bin:/bin", bin_dir.display());
+    let program =
+        if program == "cgps" { cgps_bin().display().to_string() } else { program.clone() };
+    let mut cmd = Command::new(program);
+    cmd.args(args).env_clear().env("PATH", path).envs(env);
+    cmd
+}
+
+/// Starts `argv` with `env`, rewritten for `lo`, logging to a file in its scratch directory.
+pub fn spawn(
+    name: &str,
+    argv: &[String],
+    env: &BTreeMap<String, String>,
+    lo: &Loopback,
+) -> Running {
+    let log = lo.scratch.path(&format!("{name}.log"));
+    let file = std::fs::File::create(&log).expect("creating a log file");
+    let err = file.try_clone().expect("cloning the log file handle");
+    let child = command(argv, env)
+        .stdin(Stdio::null())
+        .stdout(file)
+        .stderr(err)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {name} ({argv:?}): {e}"));
+    Running { name: name.into(), child, log }
+}
+
+/// Runs a command to the end, killing it after `limit`.
+pub fn run(argv: &[String], env: &BTreeMap<String, String>, limit: Duration) -> Output {
+    let mut child = command(argv, env)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {argv:?}: {e}"));
+    let start = Instant::now();
+    loop {
+        match child.try_wait().expect("waiting for a child") {
+            Some(_) => return child.wait_with_output().expect("collecting output"),
+            None if start.elapsed() > limit => {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("collecting output");
+                panic!(
+                    "{argv:?} ran longer than {limit:?}\nstdout:\n{}\nstderr:\n{}",
+                    String::from_utf8_lossy(&out.stdout),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            None => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+}
+
+/// Repeats the deploy file's own health check until it passes, as Docker and the kubelet do.
+pub fn wait_healthy(process: &mut Running, health: &[String], env: &BTreeMap<String, String>) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        process.assert_alive();
+        let out = run(health, env, Duration::from_secs(30));
+        if out.status.success() {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{health:?} never passed for {}; last stderr: {}\nprocess log:\n{}",
+            process.name,
+            String::from_utf8_lossy(&out.stderr),
+            process.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+/// `cgps submit ... --wait` to the end: it must succeed within the limit.
+pub fn submit_and_wait(
+    argv: &[String],
+    env: &BTreeMap<String, String>,
+    stack: &mut [&mut Running],
+) -> String {
+    assert!(argv.iter().any(|a| a == "--wait"), "the submit command should wait: {argv:?}");
+    let out = run(argv, env, Duration::from_secs(600));
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    if !out.status.success() {
+        let logs: Vec<String> =
+            stack.iter().map(|p| format!("--- {}:\n{}", p.name, p.log_text())).collect();
+        panic!(
+            "{argv:?} failed with {}\nstdout:\n{stdout}\nstderr:\n{}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr),
+            logs.join("\n")
+        );
+    }
+    for p in stack.iter_mut() {
+        p.assert_alive();
+    }
+    stdout
+}
+
+/// GET over plain HTTP/1.0 (so the body is close-delimited), returning (status line, body).
+pub fn http_get(port: u16, path: &str) -> (String, String) {
+    let mut stream = TcpStream::connect(("127.0.0.1", port)).expect("connecting for a scrape");
+    stream.set_read_timeout(Some(Duration::from_secs(10))).expect("read timeout");
+    write!(stream, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1:{port}\r\n\r\n")
+        .expect("sending a request");
+    let mut response = String::new();
+    stream.read_to_string(&mut response).expect("reading a response");
+    let (head, body) = response.split_once("\r\n\r\n").unwrap_or((&response, ""));
+    (head.lines().next().unwrap_or("").to_string(), body.to_string())
+}
+
+/// Asserts that `/metrics` on `port` answers with Prometheus text naming cgps metrics.
+pub fn assert_metrics_served(port: u16, what: &str) {
+    let (status, body) = http_get(port, "/metrics");
+    assert!(status.contains(" 200"), "{what} /metrics answered {status:?}");
+    assert!(
+        body.lines().any(|l| l.starts_with("cgps_")),
+        "{what} /metrics has no cgps_ samples:\n{body}"
+    );
+}
+
+/// The port of a `host:port` address.
+pub fn port_of(addr: &str) -> u16 {
+    addr.rsplit(':')
+        .next()
+        .and_then(|p| p.trim_end_matches('/').parse().ok())
+        .unwrap_or_else(|| panic!("no port in {addr:?}"))
+}
+
+/// The value after `flag` in a command line.
+pub fn flag<'a>(argv: &'a [String], name: &str) -> &'a str {
+    argv.windows(2)
+        .find(|w| w[0] == name)
+        .map(|w| w[1].as_str())
+        .unwrap_or_else(|| panic!("no {name} in {argv:?}"))
+}
+
+/// The bearer token the deploy stacks are started with.
+pub const TEST_TOKEN: &str = "deploy-entrypoint-test-token";
