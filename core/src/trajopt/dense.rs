@@ -455,16 +455,21 @@ pub fn trace_of_product(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn spd(n: usize, seed: u64) -> DMatrix<f64> {
+    /// A random SPD matrix B Bᵀ + shift·I from an LCG seeded with `seed` (the kernels' tests).
+    pub(crate) fn random_spd(n: usize, seed: u64, shift: f64) -> DMatrix<f64> {
         let mut s = seed;
         let b = DMatrix::from_fn(n, n, |_, _| {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         });
-        &b * b.transpose() + DMatrix::identity(n, n) * 0.1
+        &b * b.transpose() + DMatrix::identity(n, n) * shift
+    }
+
+    fn spd(n: usize, seed: u64) -> DMatrix<f64> {
+        random_spd(n, seed, 0.1)
     }
 
     #[test]

@@ -185,12 +185,7 @@ mod tests {
     use super::*;
 
     fn spd(n: usize, seed: u64, shift: f64) -> DMatrix<f64> {
-        let mut s = seed.wrapping_add(17);
-        let b = DMatrix::from_fn(n, n, |_, _| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        });
-        &b * b.transpose() + DMatrix::identity(n, n) * shift
+        crate::trajopt::dense::tests::random_spd(n, seed.wrapping_add(17), shift)
     }
 
     #[test]

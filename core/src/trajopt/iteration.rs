@@ -104,40 +104,36 @@ pub fn optimize_iteration(
     let lagrangian_before = lagrangian_with(q, &quad, terms.as_ref(), lambda, &factors);
     timings.linearization += clock.elapsed().as_secs_f64();
 
-    let clock = Instant::now();
     let pull = terms.as_ref().map(|t| PolicyPull {
         lambda,
         a_inv: &factors.a_inv,
         mu: &t.mu,
         mu_x: &t.mu_x,
     });
-    let (mut pass, mut mean_pass_mu) =
-        regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, 0.0)?;
-    timings.mean_pass = clock.elapsed().as_secs_f64();
-
-    let clock = Instant::now();
     let merit = Merit { cost, q, factors: &factors, policy: source.map(|s| (s, lambda)) };
-    let mut step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
-    timings.line_search = clock.elapsed().as_secs_f64();
-    // No α improved the Lagrangian: the local model's step is too long or its feedback too
-    // stiff. Retry with a growing Levenberg–Marquardt μ, as iLQG does.
+    // When no α improves the Lagrangian, the local model's step is too long or its feedback
+    // too stiff: the mean pass is retried with a growing Levenberg–Marquardt μ, as iLQG does.
     let mut retry_mu = 1e-3 * mean_control_curvature(&quad);
-    for _ in 0..params.line_search_retries {
-        retry_mu = retry_mu.max(10.0 * mean_pass_mu);
-        if step.alpha > 0.0 || !(retry_mu > 0.0 && retry_mu <= params.mu_max) {
-            break;
-        }
+    let (mut mu_start, mut retries, mut trials) = (0.0, 0, 0);
+    let (pass, mean_pass_mu, mut step) = loop {
         let clock = Instant::now();
-        (pass, mean_pass_mu) =
-            regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, retry_mu)?;
+        let (pass, mu) = regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, mu_start)?;
         timings.mean_pass += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
-        let trials = step.trials;
-        step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
-        step.trials += trials;
+        let step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
         timings.line_search += clock.elapsed().as_secs_f64();
+        trials += step.trials;
+        retry_mu = retry_mu.max(10.0 * mu);
+        let exhausted =
+            retries == params.line_search_retries || !(retry_mu > 0.0 && retry_mu <= params.mu_max);
+        if step.alpha > 0.0 || exhausted {
+            break (pass, mu, step);
+        }
+        mu_start = retry_mu;
         retry_mu *= 10.0;
-    }
+        retries += 1;
+    };
+    step.trials = trials;
 
     let clock = Instant::now();
     let moved = step.alpha > 0.0;

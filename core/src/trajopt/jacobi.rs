@@ -187,12 +187,7 @@ mod tests {
     use crate::trajopt::dense::scaled_outer_into;
 
     fn spd(n: usize, seed: u64) -> DMatrix<f64> {
-        let mut s = seed;
-        let b = DMatrix::from_fn(n, n, |_, _| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        });
-        &b * b.transpose() + DMatrix::identity(n, n) * 0.1
+        crate::trajopt::dense::tests::random_spd(n, seed, 0.1)
     }
 
     #[test]
