@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
-use std::net::{TcpListener, TcpStream};
+use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -55,15 +55,10 @@ impl Drop for Scratch {
     }
 }
 
-/// A port that was free a moment ago on 127.0.0.1. The deploy files name fixed ports, and a
-/// process started from them cannot report back a port it chose itself, so each fixed port is
-/// replaced by one picked here (the window in which another process could take it is tiny).
-pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("binding 127.0.0.1:0")
-        .port()
-}
+/// A free port on 127.0.0.1 (see [`crate::procs::free_port`]). The deploy files name fixed
+/// ports, and a process started from them cannot report back a port it chose itself, so each
+/// fixed port is replaced by one picked here.
+pub use crate::procs::free_port;
 
 // ------------------------------------------------------------------------------------------
 // Dockerfile

@@ -35,13 +35,38 @@ pub fn cgps_bin() -> PathBuf {
     .clone()
 }
 
-/// A port free on 127.0.0.1 right now (bound and released), for processes that must keep
-/// their address across a restart.
+/// A port free on 127.0.0.1 right now, for a process that is told its address on the command
+/// line (and keeps it across a restart).
+///
+/// Ports are taken below the kernel's ephemeral range (`ip_local_port_range`), never from it:
+/// a port from `bind(127.0.0.1:0)` is released before the child binds it, and in that window
+/// the kernel may hand the same number to any outgoing connection as its source port. Below
+/// the range only another listener can take it, and each candidate is checked by binding it.
+/// A process never hands out the same port twice; the start differs per test process.
 pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+    use std::sync::Mutex;
+    static NEXT: Mutex<Option<u32>> = Mutex::new(None);
+    let low = ephemeral_low().max(12_000);
+    let (base, span) = (10_000u32, u32::from(low) - 10_000);
+    let mut next = NEXT.lock().unwrap_or_else(|e| e.into_inner());
+    let mut offset = next.unwrap_or_else(|| (std::process::id() as u32).wrapping_mul(7919) % span);
+    for _ in 0..span {
+        let port = (base + offset % span) as u16;
+        offset = (offset + 1) % span;
+        if TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            *next = Some(offset);
+            return port;
+        }
+    }
+    panic!("no free port on 127.0.0.1 in {base}..{low}");
+}
+
+/// The first port of the kernel's ephemeral range (32768 when it cannot be read).
+fn ephemeral_low() -> u16 {
+    std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|w| w.parse().ok()))
+        .unwrap_or(32_768)
 }
 
 /// A child process whose stderr goes to a log file; killed when dropped.
