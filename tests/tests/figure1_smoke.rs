@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use cgps_tests::procs::cgps_bin;
+use cgps_tests::procs::{cgps_bin, run_cli};
 
 fn configs() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test")
@@ -44,6 +44,32 @@ fn shortened_swimmer_run_lowers_policy_cost_and_kl() {
     assert!(kl1 < kl0, "the KL did not fall: {kl0} -> {kl1}");
     for file in ["policy.json", "progress.csv", "cost.svg", "config.toml"] {
         assert!(run.join(file).exists(), "{file} missing from the run directory");
+    }
+
+    // `cgps eval` of the saved policy reproduces the run's last evaluation on every training
+    // condition, and reports a velocity and the task's verdict for each.
+    let (code, table) = run_cli(&[
+        "eval",
+        "--policy",
+        &run.join("policy.json").display().to_string(),
+        "--config",
+        &run.join("config.toml").display().to_string(),
+    ]);
+    assert_eq!(code, Some(0), "cgps eval failed:\n{table}");
+    let train: Vec<Vec<&str>> = table
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .filter(|w| w.first() == Some(&"train"))
+        .collect();
+    let recorded = last["cost_policy"].as_array().expect("cost_policy list");
+    assert_eq!(train.len(), recorded.len(), "one eval row per training condition:\n{table}");
+    for (row, want) in train.iter().zip(recorded) {
+        assert_eq!(row.len(), 5, "split, condition, cost, velocity, verdict:\n{table}");
+        let cost: f64 = row[2].parse().expect("a cost");
+        let want = want.as_f64().expect("a number");
+        assert!((cost - want).abs() <= 1e-5 * want.abs().max(1.0), "eval {cost} vs run {want}");
+        let _velocity: f64 = row[3].parse().expect("a velocity");
+        assert!(["ok", "slow", "fell"].contains(&row[4]), "verdict {:?}", row[4]);
     }
 }
 

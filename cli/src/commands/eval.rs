@@ -7,11 +7,15 @@ use anyhow::Context;
 use cgps_coordinator::RunConfig;
 use cgps_core::cgps::policy_cost;
 use cgps_core::policy::GaussianMlpPolicy;
-use cgps_core::{Problem, Split};
+use cgps_core::sampling::rollout;
+use cgps_core::{PolicyLinearization as _, Problem, Split};
+use cgps_sim::task::SuccessReport;
 
 /// Roll out a policy's mean (noise removed) on every training and held-out condition of a
-/// run config's task and print each condition's cost (unscaled), as the coordinator's
-/// evaluation does.
+/// run config's task and print, per condition, its cost (unscaled, as the coordinator's
+/// evaluation computes it), its mean forward velocity, and the task's own success test
+/// (forward velocity at least `task.success.velocity_fraction` of the target; for the walker
+/// also no fall: torso height and angle within `task.success`).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The policy file (`cgps export` or a run directory's policy.json).
@@ -29,21 +33,44 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config =
         RunConfig::parse(&text).map_err(|e| anyhow::anyhow!("{}: {e}", args.config.display()))?;
     let policy = GaussianMlpPolicy::load(&args.policy)?;
-    let rows = tokio::task::spawn_blocking(move || -> anyhow::Result<Vec<(Split, usize, f64)>> {
+    type Row = (Split, usize, f64, Option<SuccessReport>);
+    let rows = tokio::task::spawn_blocking(move || -> anyhow::Result<Vec<Row>> {
         let task = config.task.build().map_err(|e| anyhow::anyhow!("building the task: {e}"))?;
         let mut rows = Vec::new();
         for split in [Split::Train, Split::Test] {
             for i in 0..task.num_conditions(split) {
-                rows.push((split, i, policy_cost(&task, split, i, &policy)));
+                let c = task.condition(split, i);
+                let report = rollout(c.dynamics, c.initial.mean(), task.horizon(), &mut |_, x| {
+                    policy.mean(x)
+                })
+                .ok()
+                .and_then(|(xs, us)| task.success(split, i, &xs, &us).ok());
+                rows.push((split, i, policy_cost(&task, split, i, &policy), report));
             }
         }
         Ok(rows)
     })
     .await??;
-    println!("{:<6} {:>9} {:>16}", "split", "condition", "cost");
-    for (split, i, cost) in &rows {
+    println!(
+        "{:<6} {:>9} {:>16} {:>14} {:>8}",
+        "split", "condition", "cost", "velocity m/s", "task"
+    );
+    for (split, i, cost, report) in &rows {
         let name = if *split == Split::Train { "train" } else { "test" };
-        println!("{name:<6} {i:>9} {cost:>16.6}");
+        let (velocity, verdict) = match report {
+            Some(r) => (
+                format!("{:.3}", r.mean_forward_velocity),
+                if r.success {
+                    "ok"
+                } else if r.fell {
+                    "fell"
+                } else {
+                    "slow"
+                },
+            ),
+            None => ("-".into(), "failed"),
+        };
+        println!("{name:<6} {i:>9} {cost:>16.6} {velocity:>14} {verdict:>8}");
     }
     Ok(ExitCode::SUCCESS)
 }
