@@ -57,7 +57,12 @@ impl JobRunner for TestRunner {
             iteration,
             condition: job.condition,
             q: job.q.clone(),
-            samples: job.q.x_hat().iter().map(|x| vec![x.clone(); 2]).collect(),
+            samples: job
+                .q
+                .x_hat()
+                .iter()
+                .map(|x| DMatrix::from_columns(&[x.clone(), x.clone()]))
+                .collect(),
             rollouts: Vec::new(),
             nominal_cost: job.condition as f64,
             report: None,

@@ -63,7 +63,8 @@ pub enum SampleSource {
     Marginals,
 }
 
-/// Draws `n` states x_ti ~ q(x_t) for every time step; the result is indexed `[t][i]`.
+/// Draws `n` states x_ti ~ q(x_t) for every time step: one matrix per time step, of the state
+/// dimension × `n`, whose column i is sample i.
 ///
 /// The draws are taken from `rng` in a fixed order (sample by sample, time step by time step),
 /// so the same generator state gives bitwise the same samples.
@@ -73,7 +74,7 @@ pub fn sample_states(
     source: SampleSource,
     n: usize,
     rng: &mut Rng,
-) -> Result<Vec<Vec<DVector<f64>>>> {
+) -> Result<Vec<DMatrix<f64>>> {
     let horizon = q.horizon();
     if dynamics.state_dim() != q.state_dim() || dynamics.action_dim() != q.action_dim() {
         return Err(CoreError::DimensionMismatch {
@@ -82,27 +83,31 @@ pub fn sample_states(
             got: format!("n = {}, m = {}", dynamics.state_dim(), dynamics.action_dim()),
         });
     }
-    let mut out: Vec<Vec<DVector<f64>>> = (0..horizon).map(|_| Vec::with_capacity(n)).collect();
+    // One matrix per step rather than one vector per sample: a walker result has 5,000
+    // samples, and the wire carries them packed step by step in this same layout.
+    let mut out: Vec<DMatrix<f64>> =
+        (0..horizon).map(|_| DMatrix::zeros(q.state_dim(), n)).collect();
     match source {
         SampleSource::Marginals => {
             for (t, samples) in out.iter_mut().enumerate() {
                 let root = gaussian_factor(&q.s_cov()[t]);
-                for _ in 0..n {
-                    samples.push(&q.x_hat()[t] + &root * standard_normal(q.state_dim(), rng));
+                for i in 0..n {
+                    let x = &q.x_hat()[t] + &root * standard_normal(q.state_dim(), rng);
+                    samples.set_column(i, &x);
                 }
             }
         }
         SampleSource::Rollouts => {
             let initial_root = gaussian_factor(q.initial().cov());
             let action_roots: Vec<DMatrix<f64>> = q.a_cov().iter().map(gaussian_factor).collect();
-            for _ in 0..n {
+            for i in 0..n {
                 let x0 = q.initial().mean() + &initial_root * standard_normal(q.state_dim(), rng);
                 let mut controller = |t: usize, x: &DVector<f64>| {
                     q.action_mean(t, x) + &action_roots[t] * standard_normal(q.action_dim(), rng)
                 };
                 let (xs, _) = rollout(dynamics, &x0, horizon, &mut controller)?;
-                for (t, x) in xs.into_iter().enumerate() {
-                    out[t].push(x);
+                for (samples, x) in out.iter_mut().zip(&xs) {
+                    samples.set_column(i, x);
                 }
             }
         }

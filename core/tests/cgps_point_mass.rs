@@ -163,9 +163,12 @@ fn steps_out_of_order_and_bad_results_are_typed_errors() {
         .collect();
     let missing = results[..3].to_vec();
     assert!(cgps.apply_results(missing).is_err(), "a missing condition is rejected");
-    results[1].samples[0][0][2] = f64::NAN;
-    assert!(cgps.apply_results(results.clone()).is_err(), "a NaN sample is rejected");
-    results[1].samples[0][0][2] = 0.0;
+    // State entry 2 of sample 3 at time step 0.
+    let good = results[1].samples[0][(2, 3)];
+    results[1].samples[0][(2, 3)] = f64::NAN;
+    let e = cgps.apply_results(results.clone()).expect_err("a NaN sample is rejected");
+    assert!(e.to_string().contains("results[1].samples[0][3]"), "the sample is named: {e}");
+    results[1].samples[0][(2, 3)] = good;
     cgps.apply_results(results).expect("good results are accepted after bad ones");
     assert!(Cgps::new(CgpsConfig::default(), Vec::new(), 4, 2, vec![0]).is_err(), "no conditions");
 }

@@ -97,7 +97,12 @@ impl JobRunner for EchoRunner {
         if !self.sleep.is_zero() {
             std::thread::sleep(self.sleep);
         }
-        let samples = job.q.x_hat().iter().map(|x| vec![x.clone(); job.samples]).collect();
+        let samples = job
+            .q
+            .x_hat()
+            .iter()
+            .map(|x| DMatrix::from_fn(x.len(), job.samples, |i, _| x[i]))
+            .collect();
         Ok(TrajectoryResult {
             iteration: job.iteration,
             condition: job.condition,

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use nalgebra::DVector;
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 use super::Algorithm;
@@ -63,9 +63,10 @@ pub struct TrajectoryResult {
     pub condition: usize,
     /// The optimized q_i.
     pub q: TrajectoryDistribution,
-    /// Samples x_ti ~ q_i(x_t): `samples[t][j]` is sample j at time step t. The policy targets
-    /// K_t x_ti + k_t and weights A_t⁻¹ follow from `q`, so they are not sent.
-    pub samples: Vec<Vec<DVector<f64>>>,
+    /// Samples x_ti ~ q_i(x_t): `samples[t]` is n × N, and its column j is sample j at time
+    /// step t (empty for the baselines). The policy targets K_t x_ti + k_t and weights A_t⁻¹
+    /// follow from `q`, so they are not sent.
+    pub samples: Vec<DMatrix<f64>>,
     /// Rollouts (the baselines only; empty for CGPS).
     pub rollouts: Vec<Rollout>,
     /// Σ_t ℓ_t of q_i's mean controller (noise removed), unscaled by the cost schedule.
@@ -115,14 +116,14 @@ impl TrajectoryJob {
         if !self.algorithm.optimizes_trajectories() && self.rollouts == 0 {
             return bad("rollouts", "must be at least 1".into());
         }
-        if let Some(p) = &self.policy {
-            if p.state_dim() != self.q.state_dim() || p.action_dim() != self.q.action_dim() {
-                return Err(CoreError::DimensionMismatch {
-                    what: "policy".into(),
-                    expected: format!("{} -> {}", self.q.state_dim(), self.q.action_dim()),
-                    got: format!("{} -> {}", p.state_dim(), p.action_dim()),
-                });
-            }
+        if let Some(p) = &self.policy
+            && (p.state_dim() != self.q.state_dim() || p.action_dim() != self.q.action_dim())
+        {
+            return Err(CoreError::DimensionMismatch {
+                what: "policy".into(),
+                expected: format!("{} -> {}", self.q.state_dim(), self.q.action_dim()),
+                got: format!("{} -> {}", p.state_dim(), p.action_dim()),
+            });
         }
         self.baselines.validate()?;
         self.traj_opt.validate()

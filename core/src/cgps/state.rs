@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -350,12 +350,15 @@ impl Cgps {
         let mean_lambda = self.duals.stats().mean;
         let (n, m) = (self.state_dim, self.action_dim);
         let total: usize =
-            results.iter().map(|r| r.samples.iter().map(Vec::len).sum::<usize>()).sum();
+            results.iter().map(|r| r.samples.iter().map(DMatrix::ncols).sum::<usize>()).sum();
         let mut states = DMatrix::zeros(total, n);
         let mut targets = DMatrix::zeros(total, m);
         let mut group_of_sample = Vec::with_capacity(total);
         let mut groups = Vec::with_capacity(results.len() * self.horizon);
         let mut row = 0;
+        // One sample at a time through `action_mean`, as a vector: the targets are then the
+        // same bits as for samples held one vector each.
+        let mut x = DVector::zeros(n);
         for r in results {
             let lambda = self.duals.lambda(r.condition);
             for (t, xs) in r.samples.iter().enumerate() {
@@ -369,9 +372,10 @@ impl Cgps {
                 let weight =
                     if constrained && mean_lambda > 0.0 { lambda[t] / mean_lambda } else { 1.0 };
                 groups.push(FitGroup { lambda: weight, a_inv });
-                for x in xs {
-                    states.row_mut(row).tr_copy_from(x);
-                    targets.row_mut(row).tr_copy_from(&r.q.action_mean(t, x));
+                for x_j in xs.column_iter() {
+                    x.copy_from(&x_j);
+                    states.row_mut(row).tr_copy_from(&x);
+                    targets.row_mut(row).tr_copy_from(&r.q.action_mean(t, &x));
                     group_of_sample.push(groups.len() - 1);
                     row += 1;
                 }
@@ -386,15 +390,19 @@ impl Cgps {
         if self.config.algorithm.optimizes_trajectories() {
             crate::check::count(&format!("results[{c}].samples"), &r.samples, self.horizon)?;
             for (t, xs) in r.samples.iter().enumerate() {
-                if xs.is_empty() {
+                if xs.ncols() == 0 {
                     return Err(CoreError::Empty { what: format!("results[{c}].samples[{t}]") });
                 }
-                for (j, x) in xs.iter().enumerate() {
-                    crate::check::vector(
-                        || format!("results[{c}].samples[{t}][{j}]"),
-                        x,
-                        self.state_dim,
-                    )?;
+                if xs.nrows() != self.state_dim {
+                    return Err(CoreError::DimensionMismatch {
+                        what: format!("results[{c}].samples[{t}]"),
+                        expected: format!("{} states per sample", self.state_dim),
+                        got: format!("{} states per sample", xs.nrows()),
+                    });
+                }
+                // Column j is sample j (column-major storage, so each is a contiguous slice).
+                for (j, x) in xs.as_slice().chunks_exact(self.state_dim.max(1)).enumerate() {
+                    crate::check::finite(|| format!("results[{c}].samples[{t}][{j}]"), x)?;
                 }
             }
             return Ok(());
@@ -514,15 +522,18 @@ impl Cgps {
     }
 }
 
-/// The states of a result grouped by time step: its samples, or its rollouts' states.
-fn states_per_step(r: &TrajectoryResult) -> std::borrow::Cow<'_, [Vec<nalgebra::DVector<f64>>]> {
+/// The states of a result grouped by time step, one vector each (the KL estimate takes them
+/// so): its samples, or its rollouts' states.
+fn states_per_step(r: &TrajectoryResult) -> Vec<Vec<DVector<f64>>> {
     if r.rollouts.is_empty() {
-        return std::borrow::Cow::Borrowed(&r.samples);
+        return r
+            .samples
+            .iter()
+            .map(|xs| xs.column_iter().map(|x| x.into_owned()).collect())
+            .collect();
     }
     let horizon = r.q.horizon();
-    std::borrow::Cow::Owned(
-        (0..horizon).map(|t| r.rollouts.iter().map(|ro| ro.states[t].clone()).collect()).collect(),
-    )
+    (0..horizon).map(|t| r.rollouts.iter().map(|ro| ro.states[t].clone()).collect()).collect()
 }
 
 /// Σ_t ℓ_t of the deterministic policy's rollout on one condition, or

@@ -1,7 +1,7 @@
 //! `TrajectoryDistribution` and sampled states.
 
 use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
-use nalgebra::DVector;
+use nalgebra::DMatrix;
 
 use super::packing::{dim, pack_matrices, pack_vectors, unpack_matrices, unpack_vectors, wire};
 use crate::pb;
@@ -67,24 +67,21 @@ impl TryFrom<pb::TrajectoryDistribution> for TrajectoryDistribution {
     }
 }
 
-/// `samples[t][j]`, sample j of time step t, as packed states.
-pub fn pack_samples(samples: &[Vec<DVector<f64>>]) -> pb::StateSamples {
-    let per_step = samples.first().map_or(0, Vec::len);
-    let state_dim = samples.first().and_then(|s| s.first()).map_or(0, |x| x.len());
-    let mut states = Vec::with_capacity(samples.len() * per_step * state_dim);
-    for x in samples.iter().flatten() {
-        states.extend_from_slice(x.as_slice());
-    }
+/// `samples[t]`, n × N with sample j of time step t in column j, as packed states. Column-major
+/// matrices one after another are the wire's layout, so packing is a copy of T slices.
+pub fn pack_samples(samples: &[DMatrix<f64>]) -> pb::StateSamples {
+    let per_step = samples.first().map_or(0, DMatrix::ncols);
+    let state_dim = samples.first().map_or(0, DMatrix::nrows);
     pb::StateSamples {
         horizon: wire(samples.len()),
         per_step: wire(per_step),
         state_dim: wire(state_dim),
-        states,
+        states: pack_matrices(samples),
     }
 }
 
-/// Packed states back to `samples[t][j]`, checking the shape and finiteness.
-pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<Vec<DVector<f64>>>, FieldError> {
+/// Packed states back to `samples[t]` (n × N), checking the shape and finiteness.
+pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<DMatrix<f64>>, FieldError> {
     let t = dim("horizon", p.horizon, MAX_DIM)?;
     let per_step = dim("per_step", p.per_step, MAX_DIM)?;
     let n = dim("state_dim", p.state_dim, MAX_DIM)?;
@@ -96,15 +93,13 @@ pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<Vec<DVector<f64>>>, Fie
     if per_step == 0 || n == 0 {
         return Err(FieldError::new("per_step", "must be at least 1 sample of at least 1 state"));
     }
-    let flat = unpack_vectors("states", &p.states, t * per_step, n)?;
-    let mut it = flat.into_iter();
-    Ok((0..t).map(|_| it.by_ref().take(per_step).collect()).collect())
+    unpack_matrices("states", &p.states, t, n, per_step)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::DMatrix;
+    use nalgebra::DVector;
 
     fn q(t: usize, n: usize, m: usize) -> TrajectoryDistribution {
         let v = |len: usize, s: f64| DVector::from_fn(len, |i, _| s + i as f64 * 0.25);
@@ -166,10 +161,24 @@ mod tests {
 
     #[test]
     fn samples_round_trip() {
-        let samples: Vec<Vec<DVector<f64>>> = (0..3)
-            .map(|t| (0..4).map(|j| DVector::from_element(2, (t * 4 + j) as f64)).collect())
-            .collect();
-        let back = unpack_samples(pack_samples(&samples)).expect("decodes");
+        let samples: Vec<DMatrix<f64>> =
+            (0..3).map(|t| DMatrix::from_fn(2, 4, |i, j| (t * 8 + j * 2 + i) as f64)).collect();
+        let wire = pack_samples(&samples);
+        assert_eq!((wire.horizon, wire.per_step, wire.state_dim), (3, 4, 2));
+        // The wire layout: sample j of step t starts at (t·N + j)·n.
+        assert_eq!(wire.states[(2 * 4 + 1) * 2..(2 * 4 + 1) * 2 + 2], [18.0, 19.0]);
+        let back = unpack_samples(wire).expect("decodes");
         assert_eq!(back, samples);
+    }
+
+    #[test]
+    fn bad_samples_name_the_field() {
+        let samples = vec![DMatrix::from_element(2, 3, 1.0); 4];
+        let mut wire = pack_samples(&samples);
+        wire.states[7] = f64::INFINITY;
+        assert_eq!(unpack_samples(wire).expect_err("infinite").field, "states");
+        let mut wire = pack_samples(&samples);
+        wire.per_step = 2;
+        assert_eq!(unpack_samples(wire).expect_err("wrong count").field, "states");
     }
 }
