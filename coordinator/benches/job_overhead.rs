@@ -42,15 +42,16 @@ fn median_of<T>(reps: usize, mut f: impl FnMut() -> T) -> f64 {
 fn steps(job: &TrajectoryJob) -> Vec<(&'static str, f64)> {
     let reps = 15;
     let wire_job = pb::TrajectoryJob::from(job);
-    let job_bytes = wire_job.encode_to_vec();
+    // Decoded from a shared buffer, as tonic hands the decoder a received message.
+    let job_bytes = prost::bytes::Bytes::from(wire_job.encode_to_vec());
     let echo = EchoRunner { sleep: std::time::Duration::ZERO };
     let result = echo.run("{}", job).expect("echo");
     let wire_result = pb::TrajectoryResult::from(&result);
-    let result_bytes = wire_result.encode_to_vec();
+    let result_bytes = prost::bytes::Bytes::from(wire_result.encode_to_vec());
     vec![
         ("job: core -> pb", median_of(reps, || pb::TrajectoryJob::from(job))),
         ("job: pb encode", median_of(reps, || wire_job.encode_to_vec())),
-        ("job: pb decode", median_of(reps, || pb::TrajectoryJob::decode(job_bytes.as_slice()))),
+        ("job: pb decode", median_of(reps, || pb::TrajectoryJob::decode(job_bytes.clone()))),
         (
             "job: pb -> core, checked",
             median_of(reps, || TrajectoryJob::try_from(wire_job.clone()))
@@ -61,7 +62,7 @@ fn steps(job: &TrajectoryJob) -> Vec<(&'static str, f64)> {
         ("result: pb encode", median_of(reps, || wire_result.encode_to_vec())),
         (
             "result: pb decode",
-            median_of(reps, || pb::TrajectoryResult::decode(result_bytes.as_slice())),
+            median_of(reps, || pb::TrajectoryResult::decode(result_bytes.clone())),
         ),
         (
             "result: pb -> core, checked",

@@ -7,6 +7,7 @@
 //! |---|---|
 //! | [`pb`] | the generated messages, clients and servers |
 //! | [`packed`] | `TrajectoryDistribution` and `StateSamples`, whose packed doubles are coded in bulk |
+//! | [`doubles`] | `Doubles`: a packed double field kept in its wire bytes, a slice of the received message |
 //! | [`codec`] | the gRPC codec of the services: prost's, with the encode buffer reserved to the message's length |
 //! | [`convert`] | `TryFrom<pb::X>` for core types (errors name the field) and `From<core::X>` for `pb::X` |
 //! | [`status`] | [`FieldError`] and the mapping of bad input to `INVALID_ARGUMENT` with `google.rpc.BadRequest` |
@@ -20,6 +21,7 @@ pub mod auth;
 pub mod client;
 pub mod codec;
 pub mod convert;
+pub mod doubles;
 pub mod limits;
 pub mod packed;
 pub mod serving;

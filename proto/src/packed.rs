@@ -1,22 +1,26 @@
 //! The two messages that carry a job's bulk, `TrajectoryDistribution` and `StateSamples`, with
-//! a hand-written `prost::Message` that codes their packed `repeated double` fields in bulk.
+//! a hand-written `prost::Message` whose packed `repeated double` fields are [`Doubles`]: kept
+//! in their wire bytes rather than decoded into vectors.
 //!
 //! prost's generated code reads a packed double field one element at a time through the
 //! `Buf` trait (a bounds check, an `advance` and a possible `Vec` growth per double). A walker
 //! job and its result hold about 590 000 doubles, so that loop was the largest single cost of
-//! receiving them. Here a packed field whose bytes lie in one contiguous chunk — always the case
-//! for a gRPC message, which tonic buffers whole — is converted in one pass into a vector
-//! reserved to size, and encoding writes the doubles in blocks.
+//! receiving them. Here a packed field becomes a reference-counted slice of the received
+//! message (`Buf::copy_to_bytes`, which for tonic's buffer shares it rather than copying), and
+//! encoding writes its bytes as one slice. The conversions in [`crate::convert`] read the
+//! doubles from there into core's matrices, once.
 //!
 //! The wire format is unchanged: these are the messages of `cgps.proto` (`build.rs` maps them
 //! here with `extern_path`), fields and tags as declared there, proto3 defaults omitted.
-//! Anything outside the fast path (an unpacked element, a field split across chunks, a length
-//! that is not a whole number of doubles) goes to prost's own decoder, so malformed input gets
-//! prost's errors.
+//! Anything outside the fast path (an unpacked element, a length that is not a whole number
+//! of doubles or that runs past the message) goes to prost's own decoder, so malformed input
+//! gets prost's errors.
 
 use prost::bytes::{Buf, BufMut};
 use prost::encoding::{self, DecodeContext, WireType};
 use prost::{DecodeError, Message};
+
+pub use crate::doubles::Doubles;
 
 /// A trajectory distribution q_i (Eq. 6 of the design): the nominal trajectory, the feedback
 /// gains, the conditional action covariances and the state marginals, each per time step.
@@ -30,19 +34,19 @@ pub struct TrajectoryDistribution {
     /// The action dimension m.
     pub action_dim: u32,
     /// Nominal states x̂_t: T·n.
-    pub x_hat: Vec<f64>,
+    pub x_hat: Doubles,
     /// Nominal actions û_t: T·m.
-    pub u_hat: Vec<f64>,
+    pub u_hat: Doubles,
     /// Feedback gains K_t (Eq. 4, 7): T·m·n, each m×n column-major.
-    pub big_k: Vec<f64>,
+    pub big_k: Doubles,
     /// Conditional action covariances A_t (Eq. 8): T·m·m.
-    pub a_cov: Vec<f64>,
+    pub a_cov: Doubles,
     /// State marginal covariances S_t: T·n·n.
-    pub s_cov: Vec<f64>,
+    pub s_cov: Doubles,
     /// Mean of p(x_1): n.
-    pub initial_mean: Vec<f64>,
+    pub initial_mean: Doubles,
     /// Covariance of p(x_1): n·n.
-    pub initial_cov: Vec<f64>,
+    pub initial_cov: Doubles,
 }
 
 /// States sampled from q(x_t): the same number at every time step.
@@ -55,33 +59,24 @@ pub struct StateSamples {
     /// The state dimension n.
     pub state_dim: u32,
     /// T·N·n: sample j of time step t starts at (t·N + j)·n.
-    pub states: Vec<f64>,
+    pub states: Doubles,
 }
 
-/// Doubles per block written by [`encode_doubles`].
-const BLOCK: usize = 512;
-
 /// A packed `repeated double` field; nothing for an empty one (proto3).
-fn encode_doubles(tag: u32, values: &[f64], buf: &mut impl BufMut) {
+fn encode_doubles(tag: u32, values: &Doubles, buf: &mut impl BufMut) {
     if values.is_empty() {
         return;
     }
     encoding::encode_key(tag, WireType::LengthDelimited, buf);
-    encoding::encode_varint((values.len() * 8) as u64, buf);
-    let mut block = [0u8; BLOCK * 8];
-    for chunk in values.chunks(BLOCK) {
-        for (bytes, v) in block.chunks_exact_mut(8).zip(chunk) {
-            bytes.copy_from_slice(&v.to_le_bytes());
-        }
-        buf.put_slice(&block[..chunk.len() * 8]);
-    }
+    encoding::encode_varint(values.as_bytes().len() as u64, buf);
+    buf.put_slice(values.as_bytes());
 }
 
-fn doubles_len(tag: u32, values: &[f64]) -> usize {
+fn doubles_len(tag: u32, values: &Doubles) -> usize {
     if values.is_empty() {
         return 0;
     }
-    let bytes = values.len() * 8;
+    let bytes = values.as_bytes().len();
     encoding::key_len(tag) + encoding::encoded_len_varint(bytes as u64) + bytes
 }
 
@@ -97,32 +92,33 @@ fn peek_varint(bytes: &[u8]) -> Option<(u64, usize)> {
     None
 }
 
-/// Appends a packed double field to `values`: in one pass when the field lies in the current
-/// chunk, else through prost's element-wise decoder.
+/// Appends a packed double field to `values`: as a slice of the message when it is a whole
+/// number of doubles within it, else through prost's element-wise decoder.
 fn merge_doubles(
     wire_type: WireType,
-    values: &mut Vec<f64>,
+    values: &mut Doubles,
     buf: &mut impl Buf,
     ctx: DecodeContext,
 ) -> Result<(), DecodeError> {
-    if wire_type == WireType::LengthDelimited {
-        let chunk = buf.chunk();
-        if let Some((len, width)) = peek_varint(chunk) {
-            let len = usize::try_from(len).unwrap_or(usize::MAX);
-            if len % 8 == 0 && len <= chunk.len() - width {
-                let data = &chunk[width..width + len];
-                values.reserve(len / 8);
-                values.extend(data.chunks_exact(8).map(|b| {
-                    let mut le = [0u8; 8];
-                    le.copy_from_slice(b);
-                    f64::from_le_bytes(le)
-                }));
-                buf.advance(width + len);
-                return Ok(());
-            }
+    if wire_type == WireType::LengthDelimited
+        && let Some((len, width)) = peek_varint(buf.chunk())
+        && let Ok(len) = usize::try_from(len)
+        && len % 8 == 0
+        && len <= buf.remaining() - width
+    {
+        buf.advance(width);
+        let bytes = buf.copy_to_bytes(len);
+        if values.is_empty() {
+            *values = Doubles::from_wire(bytes);
+        } else {
+            values.append(&bytes);
         }
+        return Ok(());
     }
-    encoding::double::merge_repeated(wire_type, values, buf, ctx)
+    let mut more = Vec::new();
+    encoding::double::merge_repeated(wire_type, &mut more, buf, ctx)?;
+    values.append(Doubles::from(more).as_bytes());
+    Ok(())
 }
 
 /// A `uint32` field; nothing for 0 (proto3).
@@ -313,13 +309,13 @@ mod tests {
             horizon: r.horizon,
             state_dim: r.state_dim,
             action_dim: r.action_dim,
-            x_hat: r.x_hat.clone(),
-            u_hat: r.u_hat.clone(),
-            big_k: r.big_k.clone(),
-            a_cov: r.a_cov.clone(),
-            s_cov: r.s_cov.clone(),
-            initial_mean: r.initial_mean.clone(),
-            initial_cov: r.initial_cov.clone(),
+            x_hat: r.x_hat.as_slice().into(),
+            u_hat: r.u_hat.as_slice().into(),
+            big_k: r.big_k.as_slice().into(),
+            a_cov: r.a_cov.as_slice().into(),
+            s_cov: r.s_cov.as_slice().into(),
+            initial_mean: r.initial_mean.as_slice().into(),
+            initial_cov: r.initial_cov.as_slice().into(),
         }
     }
 
@@ -327,15 +323,19 @@ mod tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
+    fn wire_bits(d: &Doubles) -> Vec<u64> {
+        d.iter().map(f64::to_bits).collect()
+    }
+
     fn same(a: &TrajectoryDistribution, r: &Reference) -> bool {
         (a.horizon, a.state_dim, a.action_dim) == (r.horizon, r.state_dim, r.action_dim)
-            && bits(&a.x_hat) == bits(&r.x_hat)
-            && bits(&a.u_hat) == bits(&r.u_hat)
-            && bits(&a.big_k) == bits(&r.big_k)
-            && bits(&a.a_cov) == bits(&r.a_cov)
-            && bits(&a.s_cov) == bits(&r.s_cov)
-            && bits(&a.initial_mean) == bits(&r.initial_mean)
-            && bits(&a.initial_cov) == bits(&r.initial_cov)
+            && wire_bits(&a.x_hat) == bits(&r.x_hat)
+            && wire_bits(&a.u_hat) == bits(&r.u_hat)
+            && wire_bits(&a.big_k) == bits(&r.big_k)
+            && wire_bits(&a.a_cov) == bits(&r.a_cov)
+            && wire_bits(&a.s_cov) == bits(&r.s_cov)
+            && wire_bits(&a.initial_mean) == bits(&r.initial_mean)
+            && wire_bits(&a.initial_cov) == bits(&r.initial_cov)
     }
 
     #[test]
@@ -358,15 +358,15 @@ mod tests {
     fn a_field_split_across_chunks_and_unpacked_elements_decode_too() {
         let r = reference();
         let bytes = r.encode_to_vec();
-        // Split inside the big_k field: the element-wise fallback must take over there.
+        // Split inside the big_k field: its bytes are gathered from both chunks.
         let (a, b) = bytes.split_at(bytes.len() / 3);
         let back = TrajectoryDistribution::decode(a.chain(b)).expect("decodes from two chunks");
         assert!(same(&back, &r));
         let unpacked = Unpacked { horizon: 3, x_hat: values(5, 0.7), s_cov: values(9, 0.8) };
         let back =
             TrajectoryDistribution::decode(unpacked.encode_to_vec().as_slice()).expect("decodes");
-        assert_eq!(bits(&back.x_hat), bits(&unpacked.x_hat));
-        assert_eq!(bits(&back.s_cov), bits(&unpacked.s_cov));
+        assert_eq!(wire_bits(&back.x_hat), bits(&unpacked.x_hat));
+        assert_eq!(wire_bits(&back.s_cov), bits(&unpacked.s_cov));
     }
 
     #[test]
@@ -383,8 +383,29 @@ mod tests {
 
     #[test]
     fn samples_round_trip_bitwise() {
-        let s = StateSamples { horizon: 7, per_step: 3, state_dim: 5, states: values(105, 1.0) };
+        let s =
+            StateSamples { horizon: 7, per_step: 3, state_dim: 5, states: values(105, 1.0).into() };
         let back = StateSamples::decode(s.encode_to_vec().as_slice()).expect("decodes");
         assert_eq!(back, s);
+    }
+
+    #[test]
+    fn a_field_that_appears_twice_is_concatenated() {
+        let first = Reference { x_hat: values(3, 0.1), ..Reference::default() };
+        let second = Reference { x_hat: values(2, 0.2), ..Reference::default() };
+        let bytes = [first.encode_to_vec(), second.encode_to_vec()].concat();
+        let back = TrajectoryDistribution::decode(bytes.as_slice()).expect("decodes");
+        assert_eq!(wire_bits(&back.x_hat), bits(&[first.x_hat, second.x_hat].concat()));
+    }
+
+    #[test]
+    fn decoding_from_a_shared_buffer_takes_slices_of_it() {
+        let r = reference();
+        let bytes = prost::bytes::Bytes::from(r.encode_to_vec());
+        let back = TrajectoryDistribution::decode(bytes.clone()).expect("decodes");
+        assert!(same(&back, &r));
+        // The field's bytes lie inside the message's own buffer: nothing was copied.
+        let range = bytes.as_ptr_range();
+        assert!(range.contains(&back.s_cov.as_bytes().as_ptr()));
     }
 }

@@ -5,7 +5,44 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::doubles::Doubles;
 use crate::status::FieldError;
+
+/// The doubles of a packed field, decoded (`[f64]`, prost's generated messages) or still in
+/// their wire bytes ([`Doubles`], the bulk messages).
+pub trait Packed {
+    /// The number of doubles.
+    fn count(&self) -> usize;
+    /// Doubles `start..start + out.len()` into `out` (within [`Packed::count`]).
+    fn read_into(&self, start: usize, out: &mut [f64]);
+}
+
+impl Packed for [f64] {
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn read_into(&self, start: usize, out: &mut [f64]) {
+        out.copy_from_slice(&self[start..start + out.len()]);
+    }
+}
+
+impl Packed for Vec<f64> {
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn read_into(&self, start: usize, out: &mut [f64]) {
+        self.as_slice().read_into(start, out);
+    }
+}
+
+impl Packed for Doubles {
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn read_into(&self, start: usize, out: &mut [f64]) {
+        Doubles::read_into(self, start, out);
+    }
+}
 
 /// Concatenates T vectors (each of the same length) into one packed field.
 pub fn pack_vectors(vs: &[DVector<f64>]) -> Vec<f64> {
@@ -16,59 +53,82 @@ pub fn pack_vectors(vs: &[DVector<f64>]) -> Vec<f64> {
     out
 }
 
-/// Concatenates T matrices (each column-major) into one packed field.
-pub fn pack_matrices(ms: &[DMatrix<f64>]) -> Vec<f64> {
-    let mut out = Vec::with_capacity(ms.iter().map(|m| m.len()).sum());
-    for m in ms {
-        out.extend_from_slice(m.as_slice());
-    }
-    out
+/// Concatenates T vectors (each of the same length) into one field of wire bytes.
+pub fn pack_vector_doubles(vs: &[DVector<f64>]) -> Doubles {
+    Doubles::from_slices(vs.iter().map(|v| v.as_slice()))
 }
 
-/// Checks that `data` holds exactly `count` items of `len` doubles each, all finite.
-pub fn check_len(field: &str, data: &[f64], count: usize, len: usize) -> Result<(), FieldError> {
+/// Concatenates T matrices (each column-major) into one field of wire bytes.
+pub fn pack_matrix_doubles(ms: &[DMatrix<f64>]) -> Doubles {
+    Doubles::from_slices(ms.iter().map(|m| m.as_slice()))
+}
+
+/// Checks that a field holds exactly `count` items of `len` doubles each.
+fn check_shape(field: &str, doubles: usize, count: usize, len: usize) -> Result<(), FieldError> {
     let expected =
         count.checked_mul(len).ok_or_else(|| FieldError::new(field, "shape overflows"))?;
-    if data.len() != expected {
+    if doubles != expected {
         return Err(FieldError::new(
             field,
-            format!("expected {count} x {len} = {expected} doubles, got {}", data.len()),
+            format!("expected {count} x {len} = {expected} doubles, got {doubles}"),
         ));
-    }
-    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-        return Err(FieldError::new(field, format!("value {i} is not finite ({})", data[i])));
     }
     Ok(())
 }
 
-/// Splits a packed field into `count` vectors of length `len`.
+/// Checks that every value is finite; `offset` is the index of `values[0]` in its field.
+fn check_finite(field: &str, values: &[f64], offset: usize) -> Result<(), FieldError> {
+    // Without early exit, so that it vectorizes: the scan runs right after each item is
+    // written, while it is in cache.
+    if values.iter().fold(true, |ok, v| ok & v.is_finite()) {
+        return Ok(());
+    }
+    let i = values.iter().position(|v| !v.is_finite()).unwrap_or(0);
+    Err(FieldError::new(field, format!("value {} is not finite ({})", offset + i, values[i])))
+}
+
+/// Checks that `data` holds exactly `count` items of `len` doubles each, all finite.
+pub fn check_len(field: &str, data: &[f64], count: usize, len: usize) -> Result<(), FieldError> {
+    check_shape(field, data.len(), count, len)?;
+    check_finite(field, data, 0)
+}
+
+/// Splits a packed field into `count` vectors of length `len`, all finite.
 pub fn unpack_vectors(
     field: &str,
-    data: &[f64],
+    data: &(impl Packed + ?Sized),
     count: usize,
     len: usize,
 ) -> Result<Vec<DVector<f64>>, FieldError> {
-    check_len(field, data, count, len)?;
-    if len == 0 {
-        return Ok(vec![DVector::zeros(0); count]);
-    }
-    Ok(data.chunks_exact(len).map(DVector::from_column_slice).collect())
+    check_shape(field, data.count(), count, len)?;
+    (0..count)
+        .map(|i| {
+            let mut v = DVector::zeros(len);
+            data.read_into(i * len, v.as_mut_slice());
+            check_finite(field, v.as_slice(), i * len)?;
+            Ok(v)
+        })
+        .collect()
 }
 
-/// Splits a packed field into `count` column-major matrices of `rows`×`cols`.
+/// Splits a packed field into `count` column-major matrices of `rows`×`cols`, all finite.
 pub fn unpack_matrices(
     field: &str,
-    data: &[f64],
+    data: &(impl Packed + ?Sized),
     count: usize,
     rows: usize,
     cols: usize,
 ) -> Result<Vec<DMatrix<f64>>, FieldError> {
     let len = rows.checked_mul(cols).ok_or_else(|| FieldError::new(field, "shape overflows"))?;
-    check_len(field, data, count, len)?;
-    if len == 0 {
-        return Ok(vec![DMatrix::zeros(rows, cols); count]);
-    }
-    Ok(data.chunks_exact(len).map(|c| DMatrix::from_column_slice(rows, cols, c)).collect())
+    check_shape(field, data.count(), count, len)?;
+    (0..count)
+        .map(|i| {
+            let mut m = DMatrix::zeros(rows, cols);
+            data.read_into(i * len, m.as_mut_slice());
+            check_finite(field, m.as_slice(), i * len)?;
+            Ok(m)
+        })
+        .collect()
 }
 
 /// A wire `uint32` count or dimension as `usize`, refusing values above `max` (so that a

@@ -3,7 +3,9 @@
 use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
 use nalgebra::DMatrix;
 
-use super::packing::{dim, pack_matrices, pack_vectors, unpack_matrices, unpack_vectors, wire};
+use super::packing::{
+    dim, pack_matrix_doubles, pack_vector_doubles, unpack_matrices, unpack_vectors, wire,
+};
 use crate::pb;
 use crate::status::FieldError;
 
@@ -16,13 +18,13 @@ impl From<&TrajectoryDistribution> for pb::TrajectoryDistribution {
             horizon: wire(q.horizon()),
             state_dim: wire(q.state_dim()),
             action_dim: wire(q.action_dim()),
-            x_hat: pack_vectors(q.x_hat()),
-            u_hat: pack_vectors(q.u_hat()),
-            big_k: pack_matrices(q.big_k()),
-            a_cov: pack_matrices(q.a_cov()),
-            s_cov: pack_matrices(q.s_cov()),
-            initial_mean: q.initial().mean().as_slice().to_vec(),
-            initial_cov: q.initial().cov().as_slice().to_vec(),
+            x_hat: pack_vector_doubles(q.x_hat()),
+            u_hat: pack_vector_doubles(q.u_hat()),
+            big_k: pack_matrix_doubles(q.big_k()),
+            a_cov: pack_matrix_doubles(q.a_cov()),
+            s_cov: pack_matrix_doubles(q.s_cov()),
+            initial_mean: q.initial().mean().as_slice().into(),
+            initial_cov: q.initial().cov().as_slice().into(),
         }
     }
 }
@@ -76,7 +78,7 @@ pub fn pack_samples(samples: &[DMatrix<f64>]) -> pb::StateSamples {
         horizon: wire(samples.len()),
         per_step: wire(per_step),
         state_dim: wire(state_dim),
-        states: pack_matrices(samples),
+        states: pack_matrix_doubles(samples),
     }
 }
 
@@ -99,6 +101,7 @@ pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<DMatrix<f64>>, FieldErr
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::doubles::Doubles;
     use nalgebra::DVector;
 
     fn q(t: usize, n: usize, m: usize) -> TrajectoryDistribution {
@@ -124,6 +127,13 @@ mod tests {
         .expect("valid distribution")
     }
 
+    /// A packed field with `edit` applied to its values.
+    fn edited(d: &Doubles, edit: impl FnOnce(&mut Vec<f64>)) -> Doubles {
+        let mut v = d.to_vec();
+        edit(&mut v);
+        v.into()
+    }
+
     #[test]
     fn trajectory_round_trips_bitwise() {
         let original = q(5, 3, 2);
@@ -135,7 +145,9 @@ mod tests {
     #[test]
     fn wrong_length_names_the_field() {
         let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
-        wire.big_k.pop();
+        wire.big_k = edited(&wire.big_k, |v| {
+            v.pop();
+        });
         let e = TrajectoryDistribution::try_from(wire).expect_err("short big_k");
         assert_eq!(e.field, "big_k");
     }
@@ -143,12 +155,10 @@ mod tests {
     #[test]
     fn non_finite_and_indefinite_values_name_the_field() {
         let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
-        wire.x_hat[5] = f64::NAN;
+        wire.x_hat = edited(&wire.x_hat, |v| v[5] = f64::NAN);
         assert_eq!(TrajectoryDistribution::try_from(wire).expect_err("nan").field, "x_hat");
         let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
-        for v in wire.a_cov.iter_mut().take(4) {
-            *v = -1.0;
-        }
+        wire.a_cov = edited(&wire.a_cov, |v| v[..4].fill(-1.0));
         assert_eq!(TrajectoryDistribution::try_from(wire).expect_err("indefinite").field, "a_cov");
     }
 
@@ -166,7 +176,7 @@ mod tests {
         let wire = pack_samples(&samples);
         assert_eq!((wire.horizon, wire.per_step, wire.state_dim), (3, 4, 2));
         // The wire layout: sample j of step t starts at (t·N + j)·n.
-        assert_eq!(wire.states[(2 * 4 + 1) * 2..(2 * 4 + 1) * 2 + 2], [18.0, 19.0]);
+        assert_eq!(wire.states.to_vec()[(2 * 4 + 1) * 2..(2 * 4 + 1) * 2 + 2], [18.0, 19.0]);
         let back = unpack_samples(wire).expect("decodes");
         assert_eq!(back, samples);
     }
@@ -175,7 +185,7 @@ mod tests {
     fn bad_samples_name_the_field() {
         let samples = vec![DMatrix::from_element(2, 3, 1.0); 4];
         let mut wire = pack_samples(&samples);
-        wire.states[7] = f64::INFINITY;
+        wire.states = edited(&wire.states, |v| v[7] = f64::INFINITY);
         assert_eq!(unpack_samples(wire).expect_err("infinite").field, "states");
         let mut wire = pack_samples(&samples);
         wire.per_step = 2;
