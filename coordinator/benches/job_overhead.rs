@@ -20,8 +20,8 @@ use cgps_core::cgps::{TrajectoryJob, TrajectoryResult};
 use cgps_proto::pb;
 use cgps_worker::JobRunner;
 use common::{
-    EchoRunner, SAMPLES, WALKER, load_average, process_cpu_seconds, scheduler_with_workers,
-    walker_job, walker_policy, walker_q,
+    EchoRunner, SAMPLES, WALKER, load_average, minor_faults, process_cpu_seconds,
+    scheduler_with_workers, walker_job, walker_policy, walker_q,
 };
 use prost::Message;
 
@@ -46,19 +46,27 @@ fn steps(job: &TrajectoryJob) -> Vec<(&'static str, f64)> {
     let job_bytes = prost::bytes::Bytes::from(wire_job.encode_to_vec());
     let echo = EchoRunner { sleep: std::time::Duration::ZERO };
     let result = echo.run("{}", job).expect("echo");
-    let wire_result = pb::TrajectoryResult::from(&result);
+    let wire_result = pb::TrajectoryResult::from(result.clone());
     let result_bytes = prost::bytes::Bytes::from(wire_result.encode_to_vec());
+    // What the receivers convert: the messages as decoded.
+    let received_job = pb::TrajectoryJob::decode(job_bytes.clone()).expect("decodes");
+    let received_result = pb::TrajectoryResult::decode(result_bytes.clone()).expect("decodes");
     vec![
         ("job: core -> pb", median_of(reps, || pb::TrajectoryJob::from(job))),
         ("job: pb encode", median_of(reps, || wire_job.encode_to_vec())),
         ("job: pb decode", median_of(reps, || pb::TrajectoryJob::decode(job_bytes.clone()))),
         (
             "job: pb -> core, checked",
-            median_of(reps, || TrajectoryJob::try_from(wire_job.clone()))
-                - median_of(reps, || wire_job.clone()),
+            median_of(reps, || TrajectoryJob::try_from(received_job.clone()))
+                - median_of(reps, || received_job.clone()),
         ),
         ("echo (bench stand-in)", median_of(reps, || echo.run("{}", job))),
-        ("result: core -> pb", median_of(reps, || pb::TrajectoryResult::from(&result))),
+        (
+            // By value, as the worker converts it (the samples move into the message).
+            "result: core -> pb",
+            median_of(reps, || pb::TrajectoryResult::from(result.clone()))
+                - median_of(reps, || result.clone()),
+        ),
         ("result: pb encode", median_of(reps, || wire_result.encode_to_vec())),
         (
             "result: pb decode",
@@ -66,8 +74,8 @@ fn steps(job: &TrajectoryJob) -> Vec<(&'static str, f64)> {
         ),
         (
             "result: pb -> core, checked",
-            median_of(reps, || TrajectoryResult::try_from(wire_result.clone()))
-                - median_of(reps, || wire_result.clone()),
+            median_of(reps, || TrajectoryResult::try_from(received_result.clone()))
+                - median_of(reps, || received_result.clone()),
         ),
     ]
 }
@@ -119,16 +127,17 @@ fn main() {
         let job_bytes = pb::TrajectoryJob::from(&walker_job(0, 0, &q, &policy)).encoded_len();
         let rounds = 60;
         let mut times = Vec::with_capacity(rounds);
-        let mut cpu = 0.0;
+        let (mut cpu, mut faults) = (0.0, 0.0);
         let mut last = Vec::new();
         for k in 0..rounds as u64 {
             let job = walker_job(k, 0, &q, &policy);
-            let cpu_start = process_cpu_seconds();
+            let (cpu_start, faults_start) = (process_cpu_seconds(), minor_faults());
             let start = Instant::now();
             let results = scheduler.run_jobs("bench", &spec, vec![job], &mut cancel).await.expect("job ran");
             times.push(start.elapsed().as_secs_f64());
             if k >= 10 {
                 cpu += process_cpu_seconds() - cpu_start;
+                faults += minor_faults() - faults_start;
             }
             assert_eq!(results.len(), 1);
             last = results;
@@ -141,6 +150,7 @@ fn main() {
             job_bytes as f64 / 1e6, result_bytes as f64 / 1e6, load_average());
         println!("coordinator overhead per job (round trip, no compute): median {:.2} ms, best {:.2} ms over {} jobs; on-CPU {:.2} ms per job (all threads)",
             median * 1e3, best * 1e3, rounds - 10, cpu / (rounds - 10) as f64 * 1e3);
+        println!("minor page faults per job: {:.0}", faults / (rounds - 10) as f64);
         let (tcp_best, tcp_median) = best_and_median(&plain_tcp_exchanges(job_bytes, result_bytes, rounds).await, 10);
         println!("the same bytes over plain TCP on loopback (the transport's floor): median {:.2} ms, best {:.2} ms",
             tcp_median * 1e3, tcp_best * 1e3);

@@ -1,14 +1,14 @@
 //! The two messages that carry a job's bulk, `TrajectoryDistribution` and `StateSamples`, with
 //! a hand-written `prost::Message` whose packed `repeated double` fields are [`Doubles`]: kept
-//! in their wire bytes rather than decoded into vectors.
+//! in their wire bytes when received, and in core's matrices when sent.
 //!
 //! prost's generated code reads a packed double field one element at a time through the
 //! `Buf` trait (a bounds check, an `advance` and a possible `Vec` growth per double). A walker
 //! job and its result hold about 590 000 doubles, so that loop was the largest single cost of
 //! receiving them. Here a packed field becomes a reference-counted slice of the received
 //! message (`Buf::copy_to_bytes`, which for tonic's buffer shares it rather than copying), and
-//! encoding writes its bytes as one slice. The conversions in [`crate::convert`] read the
-//! doubles from there into core's matrices, once.
+//! the conversions in [`crate::convert`] read the doubles from there into core's matrices,
+//! once. Encoding writes a field from wherever its doubles are, in one pass.
 //!
 //! The wire format is unchanged: these are the messages of `cgps.proto` (`build.rs` maps them
 //! here with `extern_path`), fields and tags as declared there, proto3 defaults omitted.
@@ -68,15 +68,15 @@ fn encode_doubles(tag: u32, values: &Doubles, buf: &mut impl BufMut) {
         return;
     }
     encoding::encode_key(tag, WireType::LengthDelimited, buf);
-    encoding::encode_varint(values.as_bytes().len() as u64, buf);
-    buf.put_slice(values.as_bytes());
+    encoding::encode_varint((values.len() * 8) as u64, buf);
+    values.write_to(buf);
 }
 
 fn doubles_len(tag: u32, values: &Doubles) -> usize {
     if values.is_empty() {
         return 0;
     }
-    let bytes = values.as_bytes().len();
+    let bytes = values.len() * 8;
     encoding::key_len(tag) + encoding::encoded_len_varint(bytes as u64) + bytes
 }
 
@@ -117,7 +117,7 @@ fn merge_doubles(
     }
     let mut more = Vec::new();
     encoding::double::merge_repeated(wire_type, &mut more, buf, ctx)?;
-    values.append(Doubles::from(more).as_bytes());
+    values.append(&Doubles::from(more).to_bytes());
     Ok(())
 }
 
@@ -324,7 +324,7 @@ mod tests {
     }
 
     fn wire_bits(d: &Doubles) -> Vec<u64> {
-        d.iter().map(f64::to_bits).collect()
+        d.to_vec().iter().map(|x| x.to_bits()).collect()
     }
 
     fn same(a: &TrajectoryDistribution, r: &Reference) -> bool {
@@ -406,6 +406,6 @@ mod tests {
         assert!(same(&back, &r));
         // The field's bytes lie inside the message's own buffer: nothing was copied.
         let range = bytes.as_ptr_range();
-        assert!(range.contains(&back.s_cov.as_bytes().as_ptr()));
+        assert!(range.contains(&back.s_cov.to_bytes().as_ptr()));
     }
 }

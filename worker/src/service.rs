@@ -154,12 +154,13 @@ impl WorkerService {
                         "iteration and condition differ from the job's",
                     ));
                 }
-                // The result is converted here too: it copies megabytes.
+                // The result is converted here too (its q_i and samples are shared with the
+                // message, and copied into it as it is encoded).
                 Ok((
                     key,
                     runner
                         .run(&spec, &job)
-                        .map(|r| (r.timings.total, pb::TrajectoryResult::from(&r))),
+                        .map(|r| (r.timings.total, pb::TrajectoryResult::from(r))),
                 ))
             })
         })

@@ -172,6 +172,17 @@ pub fn process_cpu_seconds() -> f64 {
     ns as f64 * 1e-9
 }
 
+/// The minor page faults of this process so far (`/proc/self/stat`, field 10); NaN where that
+/// file does not exist. Each is a fresh page of a new allocation being touched.
+pub fn minor_faults() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        // The command name (field 2) is in parentheses and may hold spaces: count after it.
+        .and_then(|s| s.rsplit_once(')').map(|(_, rest)| rest.to_string()))
+        .and_then(|rest| rest.split_whitespace().nth(7).and_then(|v| v.parse::<f64>().ok()))
+        .unwrap_or(f64::NAN)
+}
+
 /// The load average over the last minute (`/proc/loadavg`), as text.
 pub fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")

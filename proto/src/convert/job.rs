@@ -5,7 +5,7 @@ use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
 use cgps_core::trajopt::{LagrangianParts, TrajOptReport, TrajOptTimings};
 
 use super::packing::{dim, pack_vectors, unpack_vectors, wire};
-use super::trajectory::{MAX_DIM, pack_samples, unpack_samples};
+use super::trajectory::{MAX_DIM, pack_owned_samples, pack_samples, unpack_samples};
 use crate::pb;
 use crate::status::FieldError;
 
@@ -120,18 +120,33 @@ impl From<pb::JobTimings> for JobTimings {
     }
 }
 
+/// `r` with `samples` in place of its own.
+fn result_with(r: &TrajectoryResult, samples: pb::StateSamples) -> pb::TrajectoryResult {
+    pb::TrajectoryResult {
+        iteration: r.iteration,
+        condition: wire(r.condition),
+        q: Some((&r.q).into()),
+        samples: Some(samples),
+        nominal_cost: r.nominal_cost,
+        report: r.report.as_ref().map(Into::into),
+        timings: Some(r.timings.into()),
+        rollouts: r.rollouts.iter().map(Into::into).collect(),
+    }
+}
+
+/// Copies the samples into the message.
 impl From<&TrajectoryResult> for pb::TrajectoryResult {
     fn from(r: &TrajectoryResult) -> Self {
-        Self {
-            iteration: r.iteration,
-            condition: wire(r.condition),
-            q: Some((&r.q).into()),
-            samples: Some(pack_samples(&r.samples)),
-            nominal_cost: r.nominal_cost,
-            report: r.report.as_ref().map(Into::into),
-            timings: Some(r.timings.into()),
-            rollouts: r.rollouts.iter().map(Into::into).collect(),
-        }
+        result_with(r, pack_samples(&r.samples))
+    }
+}
+
+/// Moves the samples into the message, where they are written when it is encoded (a walker
+/// result's are 0.7 MB): what a worker sends.
+impl From<TrajectoryResult> for pb::TrajectoryResult {
+    fn from(mut r: TrajectoryResult) -> Self {
+        let samples = pack_owned_samples(std::mem::take(&mut r.samples));
+        result_with(&r, samples)
     }
 }
 

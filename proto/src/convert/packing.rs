@@ -4,43 +4,61 @@
 //! layout of `DMatrix::as_slice`), so packing is a copy of contiguous slices.
 
 use nalgebra::{DMatrix, DVector};
+use prost::bytes::Bytes;
 
-use crate::doubles::Doubles;
+use crate::doubles::{Doubles, read_wire};
 use crate::status::FieldError;
 
-/// The doubles of a packed field, decoded (`[f64]`, prost's generated messages) or still in
-/// their wire bytes ([`Doubles`], the bulk messages).
+/// The doubles of a packed field, decoded (`[f64]`, prost's generated messages) or in wire
+/// bytes ([`Doubles`], the bulk messages).
 pub trait Packed {
+    /// A reader of the doubles.
+    fn reader(&self) -> Reader<'_>;
+}
+
+/// Reads items out of a packed field.
+pub enum Reader<'a> {
+    /// Decoded doubles.
+    Values(&'a [f64]),
+    /// Little-endian wire bytes, 8 per double.
+    Wire(Bytes),
+}
+
+impl Reader<'_> {
     /// The number of doubles.
-    fn count(&self) -> usize;
-    /// Doubles `start..start + out.len()` into `out` (within [`Packed::count`]).
-    fn read_into(&self, start: usize, out: &mut [f64]);
+    fn count(&self) -> usize {
+        match self {
+            Reader::Values(v) => v.len(),
+            Reader::Wire(b) => b.len() / 8,
+        }
+    }
+
+    /// Doubles `start..start + out.len()` into `out` (within [`Reader::count`]).
+    fn read_into(&self, start: usize, out: &mut [f64]) {
+        match self {
+            Reader::Values(v) => out.copy_from_slice(&v[start..start + out.len()]),
+            Reader::Wire(b) => read_wire(b, start, out),
+        }
+    }
 }
 
 impl Packed for [f64] {
-    fn count(&self) -> usize {
-        self.len()
-    }
-    fn read_into(&self, start: usize, out: &mut [f64]) {
-        out.copy_from_slice(&self[start..start + out.len()]);
+    fn reader(&self) -> Reader<'_> {
+        Reader::Values(self)
     }
 }
 
 impl Packed for Vec<f64> {
-    fn count(&self) -> usize {
-        self.len()
-    }
-    fn read_into(&self, start: usize, out: &mut [f64]) {
-        self.as_slice().read_into(start, out);
+    fn reader(&self) -> Reader<'_> {
+        Reader::Values(self)
     }
 }
 
 impl Packed for Doubles {
-    fn count(&self) -> usize {
-        self.len()
-    }
-    fn read_into(&self, start: usize, out: &mut [f64]) {
-        Doubles::read_into(self, start, out);
+    fn reader(&self) -> Reader<'_> {
+        // A reference count for received doubles; doubles still shared with core values (a
+        // message converted and read back without being sent) are written out once here.
+        Reader::Wire(self.to_bytes())
     }
 }
 
@@ -51,11 +69,6 @@ pub fn pack_vectors(vs: &[DVector<f64>]) -> Vec<f64> {
         out.extend_from_slice(v.as_slice());
     }
     out
-}
-
-/// Concatenates T vectors (each of the same length) into one field of wire bytes.
-pub fn pack_vector_doubles(vs: &[DVector<f64>]) -> Doubles {
-    Doubles::from_slices(vs.iter().map(|v| v.as_slice()))
 }
 
 /// Concatenates T matrices (each column-major) into one field of wire bytes.
@@ -100,6 +113,7 @@ pub fn unpack_vectors(
     count: usize,
     len: usize,
 ) -> Result<Vec<DVector<f64>>, FieldError> {
+    let data = data.reader();
     check_shape(field, data.count(), count, len)?;
     (0..count)
         .map(|i| {
@@ -120,6 +134,7 @@ pub fn unpack_matrices(
     cols: usize,
 ) -> Result<Vec<DMatrix<f64>>, FieldError> {
     let len = rows.checked_mul(cols).ok_or_else(|| FieldError::new(field, "shape overflows"))?;
+    let data = data.reader();
     check_shape(field, data.count(), count, len)?;
     (0..count)
         .map(|i| {

@@ -1,16 +1,57 @@
 //! `TrajectoryDistribution` and sampled states.
 
+use std::sync::Arc;
+
 use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
 use nalgebra::DMatrix;
 
-use super::packing::{
-    dim, pack_matrix_doubles, pack_vector_doubles, unpack_matrices, unpack_vectors, wire,
-};
+use super::packing::{dim, pack_matrix_doubles, unpack_matrices, unpack_vectors, wire};
+use crate::doubles::{Doubles, Slices};
 use crate::pb;
 use crate::status::FieldError;
 
 /// The largest horizon, state or action dimension accepted from the wire.
 pub const MAX_DIM: usize = 100_000;
+
+/// A per-step field of q_i.
+#[derive(Clone, Copy)]
+enum Field {
+    XHat,
+    UHat,
+    BigK,
+    ACov,
+    SCov,
+}
+
+/// One field of a q_i, sharing q_i's values (a clone of q_i is a reference count): the
+/// encoder writes them into the message, with no copy before.
+struct SharedField(TrajectoryDistribution, Field);
+
+impl Slices for SharedField {
+    fn each(&self, f: &mut dyn FnMut(&[f64])) {
+        let q = &self.0;
+        match self.1 {
+            Field::XHat => q.x_hat().iter().for_each(|v| f(v.as_slice())),
+            Field::UHat => q.u_hat().iter().for_each(|v| f(v.as_slice())),
+            Field::BigK => q.big_k().iter().for_each(|m| f(m.as_slice())),
+            Field::ACov => q.a_cov().iter().for_each(|m| f(m.as_slice())),
+            Field::SCov => q.s_cov().iter().for_each(|m| f(m.as_slice())),
+        }
+    }
+}
+
+fn shared(q: &TrajectoryDistribution, field: Field) -> Doubles {
+    Doubles::shared(Arc::new(SharedField(q.clone(), field)))
+}
+
+/// Samples moved out of a result: the encoder writes them into the message.
+struct SharedSamples(Vec<DMatrix<f64>>);
+
+impl Slices for SharedSamples {
+    fn each(&self, f: &mut dyn FnMut(&[f64])) {
+        self.0.iter().for_each(|m| f(m.as_slice()));
+    }
+}
 
 impl From<&TrajectoryDistribution> for pb::TrajectoryDistribution {
     fn from(q: &TrajectoryDistribution) -> Self {
@@ -18,11 +59,11 @@ impl From<&TrajectoryDistribution> for pb::TrajectoryDistribution {
             horizon: wire(q.horizon()),
             state_dim: wire(q.state_dim()),
             action_dim: wire(q.action_dim()),
-            x_hat: pack_vector_doubles(q.x_hat()),
-            u_hat: pack_vector_doubles(q.u_hat()),
-            big_k: pack_matrix_doubles(q.big_k()),
-            a_cov: pack_matrix_doubles(q.a_cov()),
-            s_cov: pack_matrix_doubles(q.s_cov()),
+            x_hat: shared(q, Field::XHat),
+            u_hat: shared(q, Field::UHat),
+            big_k: shared(q, Field::BigK),
+            a_cov: shared(q, Field::ACov),
+            s_cov: shared(q, Field::SCov),
             initial_mean: q.initial().mean().as_slice().into(),
             initial_cov: q.initial().cov().as_slice().into(),
         }
@@ -82,6 +123,19 @@ pub fn pack_samples(samples: &[DMatrix<f64>]) -> pb::StateSamples {
     }
 }
 
+/// [`pack_samples`] of samples given up by their owner: shared with the message rather than
+/// copied, and written into it when it is encoded.
+pub fn pack_owned_samples(samples: Vec<DMatrix<f64>>) -> pb::StateSamples {
+    let per_step = samples.first().map_or(0, DMatrix::ncols);
+    let state_dim = samples.first().map_or(0, DMatrix::nrows);
+    pb::StateSamples {
+        horizon: wire(samples.len()),
+        per_step: wire(per_step),
+        state_dim: wire(state_dim),
+        states: Doubles::shared(Arc::new(SharedSamples(samples))),
+    }
+}
+
 /// Packed states back to `samples[t]` (n × N), checking the shape and finiteness.
 pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<DMatrix<f64>>, FieldError> {
     let t = dim("horizon", p.horizon, MAX_DIM)?;
@@ -101,7 +155,6 @@ pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<DMatrix<f64>>, FieldErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::doubles::Doubles;
     use nalgebra::DVector;
 
     fn q(t: usize, n: usize, m: usize) -> TrajectoryDistribution {
