@@ -15,6 +15,15 @@
 //! controlled through the stance hip: τ_stance hip = −τ_torso − τ_swing hip (the hips'
 //! reaction torques on the torso sum to τ_torso). Foot contact is sensed from the state by
 //! forward kinematics against the known ground profile.
+//!
+//! Gains. The PD torques are computed once per 0.01 s control step from the state at its
+//! start, so stiff gains make the discrete loop oscillate with period two. With hip, knee and
+//! torso gains of 300/30 the controller still walked, but every hip and knee torque flipped
+//! sign from one step to the next at ±100–150 N·m (rms |u_t+1 − u_t| 1.5 times rms |u|): a
+//! demonstration that no smooth state-feedback policy can reproduce, and that DDP tracking
+//! copied into the walker's initial trajectories. The defaults, 90/9, are the stiffest tried
+//! (75–300) that both walk on the five test grounds and keep the torques smooth between the
+//! state machine's switches (`sim/tests/demo.rs` checks both).
 
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -68,21 +77,21 @@ pub struct SimbiconParams {
     pub strike: PhaseTargets,
     /// Torso world angle target (negative leans forward). Default −0.130.
     pub torso_angle: f64,
-    /// Hip PD stiffness (swing thigh in the world frame). Default 300.
+    /// Hip PD stiffness (swing thigh in the world frame). Default 90 (see the gains note above).
     pub kp_hip: f64,
-    /// Hip damping gain. Default 30.
+    /// Hip damping gain. Default 9.
     pub kd_hip: f64,
-    /// Knee stiffness. Default 300.
+    /// Knee stiffness. Default 90.
     pub kp_knee: f64,
-    /// Knee damping gain. Default 30.
+    /// Knee damping gain. Default 9.
     pub kd_knee: f64,
     /// Ankle stiffness. Default 50.5.
     pub kp_ankle: f64,
     /// Ankle damping gain. Default 4.
     pub kd_ankle: f64,
-    /// Torso stiffness (world frame, through the stance hip). Default 300.
+    /// Torso stiffness (world frame, through the stance hip). Default 90.
     pub kp_torso: f64,
-    /// Torso damping gain. Default 30.
+    /// Torso damping gain. Default 9.
     pub kd_torso: f64,
     /// A foot touches the ground when its lowest point is within this of the ground, m.
     /// Default 0.01.
@@ -113,14 +122,14 @@ impl Default for SimbiconParams {
                 stance_ankle: -0.185,
             },
             torso_angle: -0.130,
-            kp_hip: 300.0,
-            kd_hip: 30.0,
-            kp_knee: 300.0,
-            kd_knee: 30.0,
+            kp_hip: 90.0,
+            kd_hip: 9.0,
+            kp_knee: 90.0,
+            kd_knee: 9.0,
             kp_ankle: 50.5,
             kd_ankle: 4.0,
-            kp_torso: 300.0,
-            kd_torso: 30.0,
+            kp_torso: 90.0,
+            kd_torso: 9.0,
             contact_distance: 0.01,
         }
     }
