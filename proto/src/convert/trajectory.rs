@@ -113,26 +113,23 @@ impl TryFrom<pb::TrajectoryDistribution> for TrajectoryDistribution {
 /// `samples[t]`, n × N with sample j of time step t in column j, as packed states. Column-major
 /// matrices one after another are the wire's layout, so packing is a copy of T slices.
 pub fn pack_samples(samples: &[DMatrix<f64>]) -> pb::StateSamples {
-    let per_step = samples.first().map_or(0, DMatrix::ncols);
-    let state_dim = samples.first().map_or(0, DMatrix::nrows);
-    pb::StateSamples {
-        horizon: wire(samples.len()),
-        per_step: wire(per_step),
-        state_dim: wire(state_dim),
-        states: pack_matrix_doubles(samples),
-    }
+    samples_message(samples, pack_matrix_doubles(samples))
 }
 
 /// [`pack_samples`] of samples given up by their owner: shared with the message rather than
 /// copied, and written into it when it is encoded.
 pub fn pack_owned_samples(samples: Vec<DMatrix<f64>>) -> pb::StateSamples {
-    let per_step = samples.first().map_or(0, DMatrix::ncols);
-    let state_dim = samples.first().map_or(0, DMatrix::nrows);
+    let message = samples_message(&samples, Doubles::default());
+    pb::StateSamples { states: Doubles::shared(Arc::new(SharedSamples(samples))), ..message }
+}
+
+/// The shape fields of a `StateSamples` for `samples`, with `states` as its doubles.
+fn samples_message(samples: &[DMatrix<f64>], states: Doubles) -> pb::StateSamples {
     pb::StateSamples {
         horizon: wire(samples.len()),
-        per_step: wire(per_step),
-        state_dim: wire(state_dim),
-        states: Doubles::shared(Arc::new(SharedSamples(samples))),
+        per_step: wire(samples.first().map_or(0, DMatrix::ncols)),
+        state_dim: wire(samples.first().map_or(0, DMatrix::nrows)),
+        states,
     }
 }
 
