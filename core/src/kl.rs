@@ -34,12 +34,13 @@ pub fn gaussian_kl(
 }
 
 /// The sample estimate of E_{q(x_t)}[KL(π(u|x) ‖ q(u|x))] at time step `t`, averaging the
-/// exact conditional KL over `states` (samples of q(x_t), full states of length n).
+/// exact conditional KL over `states`: n × N, whose column i is sample i of q(x_t) (a full
+/// state), the layout of a job's samples.
 pub fn policy_kl(
     policy: &dyn PolicyLinearization,
     q: &TrajectoryDistribution,
     t: usize,
-    states: &[DVector<f64>],
+    states: &DMatrix<f64>,
 ) -> Result<f64> {
     let (n, m) = (q.state_dim(), q.action_dim());
     if policy.state_dim() != n || policy.action_dim() != m {
@@ -55,19 +56,28 @@ pub fn policy_kl(
             reason: format!("t = {t} is beyond the horizon {}", q.horizon()),
         });
     }
-    if states.is_empty() {
+    if states.ncols() == 0 {
         return Err(CoreError::Empty { what: format!("KL samples at t = {t}") });
+    }
+    if states.nrows() != n {
+        return Err(CoreError::DimensionMismatch {
+            what: format!("KL samples at t = {t}"),
+            expected: format!("{n} states per sample"),
+            got: format!("{} states per sample", states.nrows()),
+        });
     }
     let sigma_pi = policy.covariance();
     check::matrix(|| "policy covariance".into(), &sigma_pi, m, m)?;
     let parts = CovTerms::new(&sigma_pi, &q.a_cov()[t], "policy covariance", "a_cov", t)?;
     let mut total = 0.0;
-    for (i, x) in states.iter().enumerate() {
-        check::vector(|| format!("KL sample {i} at t = {t}"), x, n)?;
-        let diff = policy.mean(x) - q.action_mean(t, x);
+    let mut x = DVector::zeros(n);
+    for (i, column) in states.column_iter().enumerate() {
+        x.copy_from(&column);
+        check::finite(|| format!("KL sample {i} at t = {t}"), x.as_slice())?;
+        let diff = policy.mean(&x) - q.action_mean(t, &x);
         total += parts.constant + 0.5 * parts.mahalanobis(&diff);
     }
-    let kl = total / states.len() as f64;
+    let kl = total / states.ncols() as f64;
     if !kl.is_finite() {
         return Err(CoreError::NonFinite { what: format!("KL estimate at t = {t}") });
     }
@@ -79,7 +89,7 @@ pub fn policy_kl(
 pub fn policy_kl_all(
     policy: &dyn PolicyLinearization,
     q: &TrajectoryDistribution,
-    states: &[Vec<DVector<f64>>],
+    states: &[DMatrix<f64>],
 ) -> Result<Vec<f64>> {
     check::count("KL sample sets", states, q.horizon())?;
     states.par_iter().enumerate().map(|(t, s)| policy_kl(policy, q, t, s)).collect()

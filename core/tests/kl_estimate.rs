@@ -103,15 +103,17 @@ fn analytic(pi: &LinearGaussianPolicy, q: &TrajectoryDistribution, t: usize) -> 
     gaussian_kl(&mp, &cp, &mq, &cq).expect("joint kl")
 }
 
-fn samples(q: &TrajectoryDistribution, t: usize, count: usize, seed: u64) -> Vec<DVector<f64>> {
+/// `count` samples of q(x_t), one per column.
+fn samples(q: &TrajectoryDistribution, t: usize, count: usize, seed: u64) -> DMatrix<f64> {
     let mut rng = stream(seed, 0, t as u64, StreamPurpose::TrajectorySamples);
     let l = q.s_cov()[t].clone().cholesky().expect("S spd").l();
-    (0..count)
+    let columns: Vec<DVector<f64>> = (0..count)
         .map(|_| {
             let z = DVector::from_fn(N, |_, _| StandardNormal.sample(&mut rng));
             &q.x_hat()[t] + &l * z
         })
-        .collect()
+        .collect();
+    DMatrix::from_columns(&columns)
 }
 
 #[test]
@@ -153,14 +155,14 @@ fn kl_of_a_policy_equal_to_q_is_zero_at_every_state() {
 #[test]
 fn kl_estimates_reject_bad_input() {
     let (q, pi) = (trajectory(), policy());
-    assert!(matches!(policy_kl(&pi, &q, 0, &[]), Err(CoreError::Empty { .. })));
+    assert!(matches!(policy_kl(&pi, &q, 0, &DMatrix::zeros(N, 0)), Err(CoreError::Empty { .. })));
     assert!(matches!(
         policy_kl(&pi, &q, 2, &samples(&q, 0, 3, 4)),
         Err(CoreError::InvalidParameter { .. })
     ));
-    let short = vec![dvector![1.0, 2.0]];
+    let short = DMatrix::from_columns(&[dvector![1.0, 2.0]]);
     assert!(matches!(policy_kl(&pi, &q, 0, &short), Err(CoreError::DimensionMismatch { .. })));
-    let nan = vec![dvector![1.0, f64::NAN, 0.0]];
+    let nan = DMatrix::from_columns(&[dvector![1.0, f64::NAN, 0.0]]);
     assert!(matches!(policy_kl(&pi, &q, 0, &nan), Err(CoreError::NonFinite { .. })));
     let wide =
         LinearGaussianPolicy::new(DMatrix::zeros(M, 4), DVector::zeros(M), DMatrix::identity(M, M))

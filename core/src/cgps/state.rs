@@ -522,18 +522,18 @@ impl Cgps {
     }
 }
 
-/// The states of a result grouped by time step, one vector each (the KL estimate takes them
-/// so): its samples, or its rollouts' states.
-fn states_per_step(r: &TrajectoryResult) -> Vec<Vec<DVector<f64>>> {
+/// The states of a result grouped by time step, n × N each with one sample per column: its
+/// samples, or its rollouts' states.
+fn states_per_step(r: &TrajectoryResult) -> std::borrow::Cow<'_, [DMatrix<f64>]> {
     if r.rollouts.is_empty() {
-        return r
-            .samples
-            .iter()
-            .map(|xs| xs.column_iter().map(|x| x.into_owned()).collect())
-            .collect();
+        return std::borrow::Cow::Borrowed(&r.samples);
     }
-    let horizon = r.q.horizon();
-    (0..horizon).map(|t| r.rollouts.iter().map(|ro| ro.states[t].clone()).collect()).collect()
+    let (n, horizon) = (r.q.state_dim(), r.q.horizon());
+    std::borrow::Cow::Owned(
+        (0..horizon)
+            .map(|t| DMatrix::from_fn(n, r.rollouts.len(), |i, j| r.rollouts[j].states[t][i]))
+            .collect(),
+    )
 }
 
 /// Σ_t ℓ_t of the deterministic policy's rollout on one condition, or
