@@ -5,10 +5,9 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use cgps_coordinator::RunConfig;
-use cgps_core::cgps::policy_cost;
+use cgps_core::cgps::{policy_rollout, rollout_cost};
 use cgps_core::policy::GaussianMlpPolicy;
-use cgps_core::sampling::rollout;
-use cgps_core::{PolicyLinearization as _, Problem, Split};
+use cgps_core::{Problem, Split};
 use cgps_sim::task::SuccessReport;
 
 /// Roll out a policy's mean (noise removed) on every training and held-out condition of a
@@ -39,13 +38,11 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         let mut rows = Vec::new();
         for split in [Split::Train, Split::Test] {
             for i in 0..task.num_conditions(split) {
-                let c = task.condition(split, i);
-                let report = rollout(c.dynamics, c.initial.mean(), task.horizon(), &mut |_, x| {
-                    policy.mean(x)
-                })
-                .ok()
-                .and_then(|(xs, us)| task.success(split, i, &xs, &us).ok());
-                rows.push((split, i, policy_cost(&task, split, i, &policy), report));
+                let rollout = policy_rollout(&task, split, i, &policy);
+                let report =
+                    rollout.as_ref().ok().and_then(|(xs, us)| task.success(split, i, xs, us).ok());
+                let cost = rollout_cost(&task, split, i, &rollout);
+                rows.push((split, i, cost, report));
             }
         }
         Ok(rows)

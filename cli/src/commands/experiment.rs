@@ -8,11 +8,9 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use cgps_coordinator::RunConfig;
-use cgps_core::PolicyLinearization;
-use cgps_core::cgps::{Algorithm, IterationRecord};
+use cgps_core::cgps::{Algorithm, IterationRecord, policy_rollout};
 use cgps_core::policy::GaussianMlpPolicy;
 use cgps_core::problem::{Problem, Split};
-use cgps_core::sampling::rollout;
 use serde::Deserialize;
 
 use crate::run_dir::{cost_plot, mean};
@@ -256,16 +254,14 @@ fn judge(
     let mut total = 0.0;
     for i in 0..task.num_conditions(Split::Train) {
         let c = task.condition(Split::Train, i);
-        let (xs, us) =
-            match rollout(c.dynamics, c.initial.mean(), task.horizon(), &mut |_, x| policy.mean(x))
-            {
-                Ok(r) => r,
-                Err(e) => {
-                    success = false;
-                    notes.push(format!("condition {i}: rollout failed: {e}"));
-                    continue;
-                }
-            };
+        let (xs, us) = match policy_rollout(&task, Split::Train, i, policy) {
+            Ok(r) => r,
+            Err(e) => {
+                success = false;
+                notes.push(format!("condition {i}: rollout failed: {e}"));
+                continue;
+            }
+        };
         let cost: f64 =
             xs.iter().zip(&us).enumerate().map(|(t, (x, u))| c.cost.value(t, x, u)).sum();
         total += cost;

@@ -23,4 +23,4 @@ pub use config::CgpsConfig;
 pub use driver::{run_in_process, run_iteration};
 pub use job::{JobTimings, TrajectoryJob, TrajectoryResult, nominal_cost, run_job};
 pub use record::{Evaluation, IterationRecord, IterationTimings};
-pub use state::{Cgps, FAILED_ROLLOUT_COST, policy_cost};
+pub use state::{Cgps, FAILED_ROLLOUT_COST, policy_cost, policy_rollout, rollout_cost};

@@ -544,15 +544,33 @@ pub fn policy_cost(
     i: usize,
     policy: &dyn PolicyLinearization,
 ) -> f64 {
+    rollout_cost(problem, split, i, &policy_rollout(problem, split, i, policy))
+}
+
+/// The deterministic policy's rollout (μπ, noise removed) from condition `i`'s mean initial
+/// state over the horizon: the states and actions.
+pub fn policy_rollout(
+    problem: &dyn Problem,
+    split: Split,
+    i: usize,
+    policy: &dyn PolicyLinearization,
+) -> Result<(Vec<DVector<f64>>, Vec<DVector<f64>>)> {
     let c = problem.condition(split, i);
-    let rollout =
-        sampling::rollout(c.dynamics, c.initial.mean(), problem.horizon(), &mut |_, x| {
-            policy.mean(x)
-        });
+    sampling::rollout(c.dynamics, c.initial.mean(), problem.horizon(), &mut |_, x| policy.mean(x))
+}
+
+/// [`policy_cost`] of a rollout already made with [`policy_rollout`].
+pub fn rollout_cost(
+    problem: &dyn Problem,
+    split: Split,
+    i: usize,
+    rollout: &Result<(Vec<DVector<f64>>, Vec<DVector<f64>>)>,
+) -> f64 {
+    let c = problem.condition(split, i);
     match rollout {
         Ok((xs, us)) => {
             let total: f64 =
-                xs.iter().zip(&us).enumerate().map(|(t, (x, u))| c.cost.value(t, x, u)).sum();
+                xs.iter().zip(us).enumerate().map(|(t, (x, u))| c.cost.value(t, x, u)).sum();
             if total.is_finite() { total.min(FAILED_ROLLOUT_COST) } else { FAILED_ROLLOUT_COST }
         }
         Err(_) => FAILED_ROLLOUT_COST,
