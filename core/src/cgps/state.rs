@@ -554,7 +554,7 @@ pub fn policy_rollout(
     split: Split,
     i: usize,
     policy: &dyn PolicyLinearization,
-) -> Result<(Vec<DVector<f64>>, Vec<DVector<f64>>)> {
+) -> Result<sampling::StatesAndActions> {
     let c = problem.condition(split, i);
     sampling::rollout(c.dynamics, c.initial.mean(), problem.horizon(), &mut |_, x| policy.mean(x))
 }
@@ -564,7 +564,7 @@ pub fn rollout_cost(
     problem: &dyn Problem,
     split: Split,
     i: usize,
-    rollout: &Result<(Vec<DVector<f64>>, Vec<DVector<f64>>)>,
+    rollout: &Result<sampling::StatesAndActions>,
 ) -> f64 {
     let c = problem.condition(split, i);
     match rollout {
