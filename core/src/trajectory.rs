@@ -5,8 +5,31 @@ use std::sync::Arc;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+use rayon::prelude::*;
+
 use crate::check;
 use crate::error::{CoreError, Result};
+
+/// Time steps per parallel task of [`TrajectoryDistribution::new`]'s checks: a walker step
+/// (n = 18, m = 6) takes about 1 µs to check.
+const CHECK_CHUNK: usize = 32;
+
+/// The checks of time step t of `p`, in the order the fields are listed.
+fn check_step(
+    p: &TrajectoryParts,
+    t: usize,
+    n: usize,
+    m: usize,
+    definiteness: &mut check::Definiteness,
+) -> Result<()> {
+    check::vector(|| format!("x_hat[{t}]"), &p.x_hat[t], n)?;
+    check::vector(|| format!("u_hat[{t}]"), &p.u_hat[t], m)?;
+    check::matrix(|| format!("big_k[{t}]"), &p.big_k[t], m, n)?;
+    check::matrix(|| format!("a_cov[{t}]"), &p.a_cov[t], m, m)?;
+    check::matrix(|| format!("s_cov[{t}]"), &p.s_cov[t], n, n)?;
+    definiteness.spd("a_cov", t, &p.a_cov[t])?;
+    definiteness.psd("s_cov", t, &p.s_cov[t])
+}
 
 /// The initial-state distribution p(x_1) = N(mean, cov) of one condition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -132,16 +155,16 @@ impl TrajectoryDistribution {
         check::count("big_k", &p.big_k, horizon)?;
         check::count("a_cov", &p.a_cov, horizon)?;
         check::count("s_cov", &p.s_cov, horizon)?;
-        // One factorization buffer for all 2T definiteness tests.
-        let mut definiteness = check::Definiteness::new();
-        for t in 0..horizon {
-            check::vector(|| format!("x_hat[{t}]"), &p.x_hat[t], n)?;
-            check::vector(|| format!("u_hat[{t}]"), &p.u_hat[t], m)?;
-            check::matrix(|| format!("big_k[{t}]"), &p.big_k[t], m, n)?;
-            check::matrix(|| format!("a_cov[{t}]"), &p.a_cov[t], m, m)?;
-            check::matrix(|| format!("s_cov[{t}]"), &p.s_cov[t], n, n)?;
-            definiteness.spd("a_cov", t, &p.a_cov[t])?;
-            definiteness.psd("s_cov", t, &p.s_cov[t])?;
+        // The time steps are checked in parallel, in chunks that each reuse one factorization
+        // buffer; the error reported is the first in time order, as for one pass.
+        let chunks = horizon.div_ceil(CHECK_CHUNK);
+        let first_error = (0..chunks).into_par_iter().find_map_first(|c| {
+            let mut definiteness = check::Definiteness::new();
+            let steps = c * CHECK_CHUNK..((c + 1) * CHECK_CHUNK).min(horizon);
+            steps.into_iter().find_map(|t| check_step(&p, t, n, m, &mut definiteness).err())
+        });
+        if let Some(e) = first_error {
+            return Err(e);
         }
         Ok(Self { parts: Arc::new(p) })
     }

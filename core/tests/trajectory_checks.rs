@@ -209,3 +209,32 @@ fn the_initial_covariance_must_be_symmetric_positive_semidefinite() {
     assert_eq!(non_finite(e), "initial.mean");
     assert!(InitialState::new(DVector::zeros(N), DMatrix::zeros(N, N)).is_ok(), "zero is PSD");
 }
+
+/// The time steps are checked in parallel chunks; with several bad steps the error is still
+/// the first in time order (and, within a step, in field order), whichever chunk finds its
+/// error first.
+#[test]
+fn of_several_bad_steps_the_earliest_is_reported() {
+    let mut p = parts();
+    p.x_hat = (0..200).map(|k| DVector::from_element(N, k as f64 * 1e-3)).collect();
+    p.u_hat = (0..200).map(|_| DVector::from_element(M, 0.0)).collect();
+    p.big_k = (0..200).map(|_| DMatrix::zeros(M, N)).collect();
+    p.a_cov = (0..200).map(|_| spd(M, 0.5)).collect();
+    p.s_cov = (0..200).map(|_| spd(N, 0.1)).collect();
+    for _ in 0..20 {
+        let mut q = p.clone();
+        q.x_hat[190][0] = f64::NAN;
+        q.a_cov[150] = -spd(M, 0.5);
+        q.s_cov[70] = -spd(N, 0.1);
+        q.s_cov[40] = -spd(N, 0.1);
+        q.a_cov[40][(0, 0)] = -1.0;
+        // Step 40 holds two bad fields: a_cov is checked before s_cov.
+        assert_eq!(not_pd(refused(q.clone())), ("a_cov".to_string(), 40));
+        q.a_cov[40] = spd(M, 0.5);
+        assert_eq!(not_pd(refused(q.clone())), ("s_cov".to_string(), 40));
+        q.s_cov[40] = spd(N, 0.1);
+        q.s_cov[70] = spd(N, 0.1);
+        q.a_cov[150] = spd(M, 0.5);
+        assert_eq!(non_finite(refused(q)), "x_hat[190]");
+    }
+}
