@@ -48,7 +48,9 @@ fn main() {
         j(&mut d.strike.c_d, 0.0, 3.0);
         j(&mut d.strike.c_v, 0.0, 0.6);
         j(&mut d.lift.swing_knee, -1.5, -0.7);
-        j(&mut d.lift_duration, 0.15, 0.4);
+        j(&mut d.strike_distance, 0.1, 0.7);
+        j(&mut d.blend_width, 0.02, 0.4);
+        j(&mut d.capture_time, 0.1, 0.5);
         j(&mut d.lift.stance_knee, -0.3, 0.0);
         j(&mut d.strike.stance_knee, -0.3, 0.0);
         j(&mut d.lift.swing_ankle, -0.2, 0.6);

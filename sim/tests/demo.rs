@@ -1,9 +1,11 @@
 //! The SIMBICON-style controller walks for 10 s without falling on flat ground and on four
-//! seeded 10° terrains, with torques that do not chatter from one control step to the next.
+//! seeded 10° terrains, with torques that do not chatter from one control step to the next,
+//! and its torques are a function of the state alone.
 
 mod common;
 
 use cgps_core::Split;
+use cgps_sim::demo::Simbicon;
 
 #[test]
 fn demo_walks_ten_seconds_on_flat_ground_and_four_terrains() {
@@ -17,8 +19,8 @@ fn demo_walks_ten_seconds_on_flat_ground_and_four_terrains() {
         assert!(distance > 3.0, "condition {i} walked only {distance:.2} m in 10 s");
         assert!(demo.steps >= 10, "condition {i} took only {} steps", demo.steps);
         // A period-two oscillation of the PD loop makes |u_t+1 − u_t| about twice |u_t|; a
-        // smooth gait changes its torques by much less than their size, except at the state
-        // machine's switches.
+        // smooth gait changes its torques by much less than their size, except where the
+        // stance leg changes.
         let rms = |v: Vec<f64>| (v.iter().map(|a| a * a).sum::<f64>() / v.len() as f64).sqrt();
         let size = rms(demo.u.iter().map(|u| u.norm()).collect());
         let change = rms(demo.u.windows(2).map(|w| (&w[1] - &w[0]).norm()).collect());
@@ -26,5 +28,36 @@ fn demo_walks_ten_seconds_on_flat_ground_and_four_terrains() {
             change < 0.8 * size,
             "condition {i}: rms |u_t+1 - u_t| = {change:.1} against rms |u| = {size:.1} N·m"
         );
+    }
+}
+
+/// A policy π(u|x) can only reproduce a demonstration u_t = g(x_t). A controller with a
+/// hidden phase (a timer, a remembered stance leg) gives different torques at the same state;
+/// here a fresh controller, with no history, recomputes every action of a 10 s rollout from
+/// its state alone, on flat ground and on a terrain.
+#[test]
+fn demo_action_is_a_function_of_the_state() {
+    let task = common::walker_task(&[0], 1000);
+    for i in 0..2 {
+        let demo = common::demo(&task, i, 1000);
+        let terrain = task.dynamics(Split::Train, i).expect("dynamics").terrain().clone();
+        let fresh = || {
+            Simbicon::new(task.spec().demo.clone(), task.model().clone(), terrain.clone())
+                .expect("controller")
+        };
+        let mut stances = [0usize; 2];
+        let (mut lift, mut strike) = (0, 0);
+        for (t, (x, u)) in demo.x.iter().zip(&demo.u).enumerate() {
+            let again = fresh().action(x);
+            assert_eq!(&again, u, "condition {i}, t = {t}: the action depends on history");
+            let gait = fresh().gait(x);
+            stances[gait.stance] += 1;
+            lift += usize::from(gait.strike == 0.0);
+            strike += usize::from(gait.strike > 0.5);
+        }
+        // The rollout goes through every part of the gait, so the check above covers both
+        // stance legs, the pure `Lift` targets and a blend weighted towards `Strike`.
+        assert!(stances.iter().all(|&n| n > 100), "condition {i}: stance counts {stances:?}");
+        assert!(lift > 100 && strike > 50, "condition {i}: {lift} Lift and {strike} α > 0.5 steps");
     }
 }

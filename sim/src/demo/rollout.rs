@@ -22,12 +22,8 @@ pub struct DemoRollout {
 /// from the mean of p(x_1).
 pub fn demo_rollout(task: &Task, split: Split, i: usize, horizon: usize) -> Result<DemoRollout> {
     let dynamics = task.dynamics(split, i)?;
-    let mut controller = Simbicon::new(
-        task.spec().demo.clone(),
-        task.model().clone(),
-        dynamics.terrain().clone(),
-        task.dt(),
-    )?;
+    let mut controller =
+        Simbicon::new(task.spec().demo.clone(), task.model().clone(), dynamics.terrain().clone())?;
     let mut x = vec![task.initial(split, i)?.mean().clone()];
     let mut u = Vec::with_capacity(horizon);
     for t in 0..horizon {

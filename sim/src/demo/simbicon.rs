@@ -1,20 +1,31 @@
 //! A SIMBICON-style walking controller (Yin, Loken & van de Panne 2007) for the 7-link walker:
-//! a two-state machine per step, PD targets per state, and swing-hip feedback on the centre of
-//! mass. Its rollouts are the walker's demonstrations.
+//! two sets of PD targets per step, blended by how far the step has gone, and swing-hip
+//! feedback on the centre of mass. Its rollouts are the walker's demonstrations.
 //!
-//! Per step, with stance leg s and swing leg w:
-//! - state `Lift` (the first `lift_duration` s): swing knee bent, swing thigh driven forward;
-//! - state `Strike` (until the swing foot touches the ground, or `max_step_duration`): swing
-//!   knee extended for the foot strike; then the legs swap.
+//! The controller is a function of the state, u = g(x): a policy π(u|x) is fitted to its
+//! rollouts, and cannot reproduce torques that depend on anything the state does not hold.
+//! SIMBICON's state machine does: a timed `Lift` state and a remembered stance leg. Fitted to
+//! the walker's initial trajectories, a network of 50 hidden units left about a fifth of the
+//! torque unexplained with that machine. Here both are read from x (by forward kinematics
+//! against the known ground profile, [`Simbicon::gait`]):
+//! - stance leg s: of the feet within `contact_distance` of the ground, the one nearer the
+//!   capture point ξ = p_com + τ v_com (x components); with neither down, the lower one. A
+//!   swing foot that comes down ahead of a body moving forward takes the stance when it
+//!   touches (SIMBICON's foot strike), and a body falling backward stands on its back foot;
+//! - Lift→Strike: the targets are (1 − α) `lift` + α `strike`, with α a smoothstep of the
+//!   distance |ξ − p_stance ankle| between `strike_distance` ∓ `blend_width`/2: the swing knee
+//!   is bent and the thigh driven forward while the capture point is over the stance foot,
+//!   and the knee extends for the strike as the capture point leaves it, ahead or behind.
+//!   The blend keeps the torques continuous within a step; they jump only where the stance
+//!   leg changes.
 //!
-//! Targets per state ([`PhaseTargets`]): the swing thigh's world angle
+//! Targets ([`PhaseTargets`]): the swing thigh's world angle
 //! φ_w* = φ_0 + c_d d + c_v v, where d is the horizontal distance from the stance ankle to the
 //! centre of mass and v the centre of mass's velocity (the balance feedback: a body ahead of
 //! its foot, or moving fast, takes a longer step); knee and stance-ankle joint targets; the
 //! swing foot's angle relative to the local ground slope. The torso's world angle is
 //! controlled through the stance hip: τ_stance hip = −τ_torso − τ_swing hip (the hips'
-//! reaction torques on the torso sum to τ_torso). Foot contact is sensed from the state by
-//! forward kinematics against the known ground profile.
+//! reaction torques on the torso sum to τ_torso).
 //!
 //! Gains. The PD torques are computed once per 0.01 s control step from the state at its
 //! start, so stiff gains make the discrete loop oscillate with period two. With hip, knee and
@@ -23,14 +34,15 @@
 //! demonstration that no smooth state-feedback policy can reproduce, and that DDP tracking
 //! copied into the walker's initial trajectories. The defaults, 90/9, are the stiffest tried
 //! (75–300) that both walk on the five test grounds and keep the torques smooth between the
-//! state machine's switches (`sim/tests/demo.rs` checks both).
+//! stance leg's changes (`sim/tests/demo.rs` checks both, and that the torques are a
+//! function of the state).
 
-use nalgebra::DVector;
+use nalgebra::{DVector, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
-use crate::robots::RobotModel;
 use crate::robots::walker::{joint, link};
+use crate::robots::{LinkPose, RobotModel};
 use crate::terrain::Terrain;
 
 /// The PD targets of one state of the machine, rad (joint angles are relative: the child
@@ -55,27 +67,48 @@ pub struct PhaseTargets {
     pub stance_ankle: f64,
 }
 
+impl PhaseTargets {
+    /// The targets (1 − α)·self + α·other, field by field.
+    pub fn blend(&self, other: &Self, alpha: f64) -> Self {
+        let mix = |a: f64, b: f64| a + alpha * (b - a);
+        Self {
+            swing_hip: mix(self.swing_hip, other.swing_hip),
+            c_d: mix(self.c_d, other.c_d),
+            c_v: mix(self.c_v, other.c_v),
+            swing_knee: mix(self.swing_knee, other.swing_knee),
+            swing_ankle: mix(self.swing_ankle, other.swing_ankle),
+            stance_knee: mix(self.stance_knee, other.stance_knee),
+            stance_ankle: mix(self.stance_ankle, other.stance_ankle),
+        }
+    }
+}
+
 /// Gains and targets of the controller. Times in s, gains in N·m/rad and N·m·s/rad.
 ///
-/// The structure (two states, world-frame torso and swing thigh, COM feedback on the swing
-/// hip) and the gains are SIMBICON's; the targets started from its published walking gait
-/// and were tuned by a seeded random search (`examples/tune_demo.rs`) for 10 s of walking on
-/// flat ground and on eight seeded 10° terrains. The defaults walk at about 1 m/s.
+/// The structure (two target sets, world-frame torso and swing thigh, COM feedback on the
+/// swing hip) and the gains are SIMBICON's. The targets, `strike_distance`, `blend_width` and
+/// `capture_time` were found by the seeded random search of `examples/tune_demo.rs`
+/// (`SEED=1`: 10 s of walking on flat ground and on eight seeded 10° terrains, at 0.6 m/s),
+/// then refined by a local random search around that point (steps of 5–10% of each range)
+/// scored by |distance − 10 m| on the same grounds. The defaults walk at about 1 m/s.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimbiconParams {
-    /// Duration of the `Lift` state. Default 0.253.
-    pub lift_duration: f64,
-    /// Longest step before the legs swap without a foot strike. Default 0.8.
-    pub max_step_duration: f64,
-    /// Targets of the `Lift` state. Default φ_0 = 0.231, c_d = 0.206, c_v = 0.347, swing knee
-    /// −1.262, swing ankle 0.260 (relative to the ground slope), stance knee −0.115, stance
-    /// ankle 0.074.
+    /// Horizontal distance |ξ − p_stance ankle| from the stance ankle to the capture point at
+    /// the middle of the Lift→Strike blend, m. Default 0.584.
+    pub strike_distance: f64,
+    /// Width of the Lift→Strike blend in that distance, m: `Lift` below
+    /// strike_distance − blend_width/2, `Strike` above strike_distance + blend_width/2, a
+    /// smoothstep between. Default 0.11.
+    pub blend_width: f64,
+    /// Targets of the `Lift` state. Default φ_0 = 0.374, c_d = 0.289, c_v = 0.137, swing knee
+    /// −1.5, swing ankle 0.275 (relative to the ground slope), stance knee −0.297, stance
+    /// ankle 0.115.
     pub lift: PhaseTargets,
-    /// Targets of the `Strike` state. Default φ_0 = −0.037, c_d = 0.494, c_v = 0.133, swing
-    /// knee −0.05, swing ankle 0.181, stance knee −0.224, stance ankle −0.185.
+    /// Targets of the `Strike` state. Default φ_0 = −0.112, c_d = 0.294, c_v = 0, swing knee
+    /// −0.05, swing ankle −0.033, stance knee 0, stance ankle −0.002.
     pub strike: PhaseTargets,
-    /// Torso world angle target (negative leans forward). Default −0.130.
+    /// Torso world angle target (negative leans forward). Default −0.009.
     pub torso_angle: f64,
     /// Hip PD stiffness (swing thigh in the world frame). Default 90 (see the gains note above).
     pub kp_hip: f64,
@@ -85,7 +118,7 @@ pub struct SimbiconParams {
     pub kp_knee: f64,
     /// Knee damping gain. Default 9.
     pub kd_knee: f64,
-    /// Ankle stiffness. Default 50.5.
+    /// Ankle stiffness. Default 88.8.
     pub kp_ankle: f64,
     /// Ankle damping gain. Default 4.
     pub kd_ankle: f64,
@@ -93,6 +126,9 @@ pub struct SimbiconParams {
     pub kp_torso: f64,
     /// Torso damping gain. Default 9.
     pub kd_torso: f64,
+    /// Horizon τ of the capture point ξ = p_com + τ v_com that picks the stance foot in double
+    /// support and the Lift→Strike blend, s. Default 0.101.
+    pub capture_time: f64,
     /// A foot touches the ground when its lowest point is within this of the ground, m.
     /// Default 0.01.
     pub contact_distance: f64,
@@ -101,35 +137,36 @@ pub struct SimbiconParams {
 impl Default for SimbiconParams {
     fn default() -> Self {
         Self {
-            lift_duration: 0.253,
-            max_step_duration: 0.8,
+            strike_distance: 0.584,
+            blend_width: 0.11,
             lift: PhaseTargets {
-                swing_hip: 0.231,
-                c_d: 0.206,
-                c_v: 0.347,
-                swing_knee: -1.262,
-                swing_ankle: 0.260,
-                stance_knee: -0.115,
-                stance_ankle: 0.074,
+                swing_hip: 0.374,
+                c_d: 0.289,
+                c_v: 0.137,
+                swing_knee: -1.5,
+                swing_ankle: 0.275,
+                stance_knee: -0.297,
+                stance_ankle: 0.115,
             },
             strike: PhaseTargets {
-                swing_hip: -0.037,
-                c_d: 0.494,
-                c_v: 0.133,
+                swing_hip: -0.112,
+                c_d: 0.294,
+                c_v: 0.0,
                 swing_knee: -0.05,
-                swing_ankle: 0.181,
-                stance_knee: -0.224,
-                stance_ankle: -0.185,
+                swing_ankle: -0.033,
+                stance_knee: 0.0,
+                stance_ankle: -0.002,
             },
-            torso_angle: -0.130,
+            torso_angle: -0.009,
             kp_hip: 90.0,
             kd_hip: 9.0,
             kp_knee: 90.0,
             kd_knee: 9.0,
-            kp_ankle: 50.5,
+            kp_ankle: 88.8,
             kd_ankle: 4.0,
             kp_torso: 90.0,
             kd_torso: 9.0,
+            capture_time: 0.101,
             contact_distance: 0.01,
         }
     }
@@ -139,13 +176,13 @@ impl SimbiconParams {
     /// Checks that durations and gains are positive and finite.
     pub fn validate(&self) -> Result<()> {
         let fields = [
-            ("demo.lift_duration", self.lift_duration),
-            ("demo.max_step_duration", self.max_step_duration),
+            ("demo.blend_width", self.blend_width),
             ("demo.kp_hip", self.kp_hip),
             ("demo.kp_knee", self.kp_knee),
             ("demo.kp_ankle", self.kp_ankle),
             ("demo.kp_torso", self.kp_torso),
             ("demo.contact_distance", self.contact_distance),
+            ("demo.capture_time", self.capture_time),
         ];
         for (name, v) in fields {
             if !(v.is_finite() && v > 0.0) {
@@ -176,113 +213,127 @@ impl SimbiconParams {
                 return Err(invalid(name, "targets and feedback gains must be finite"));
             }
         }
-        if !self.torso_angle.is_finite() {
-            return Err(invalid("demo.torso_angle", "must be finite"));
-        }
-        if self.max_step_duration <= self.lift_duration {
-            return Err(invalid("demo.max_step_duration", "must exceed lift_duration"));
+        for (name, v) in
+            [("demo.torso_angle", self.torso_angle), ("demo.strike_distance", self.strike_distance)]
+        {
+            if !v.is_finite() {
+                return Err(invalid(name, "must be finite"));
+            }
         }
         Ok(())
     }
 }
 
-/// The state of the controller's state machine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    /// Swing knee bent, for `lift_duration`.
-    Lift,
-    /// Swing knee extended, until the swing foot strikes.
-    Strike,
+/// What the controller reads from a state: which leg stands and how far the step is through
+/// the Lift→Strike blend. A function of x alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gait {
+    /// The stance leg s (0 or 1); the other is the swing leg w.
+    pub stance: usize,
+    /// Horizontal distance d from the stance ankle to the centre of mass, m.
+    pub d: f64,
+    /// Weight of the `Strike` targets, α(d) ∈ [0, 1] (0: `Lift`).
+    pub strike: f64,
 }
 
-/// The controller, with its state machine. One call of [`Simbicon::action`] per time step.
+/// The controller. Its torques are a function of the state: [`Simbicon::gait`] reads the
+/// stance leg and the Lift→Strike weight from x, and [`Simbicon::action`] keeps no memory
+/// but a count of the leg swaps it has seen.
 #[derive(Debug, Clone)]
 pub struct Simbicon {
     params: SimbiconParams,
     model: RobotModel,
     terrain: Terrain,
-    dt: f64,
-    stance: usize,
-    phase: Phase,
-    phase_time: f64,
-    step_time: f64,
+    last_stance: Option<usize>,
     steps: usize,
 }
 
 impl Simbicon {
-    /// A controller starting with leg 0 in stance (the front leg of the nominal double stance)
-    /// at the beginning of a step.
-    pub fn new(
-        params: SimbiconParams,
-        model: RobotModel,
-        terrain: Terrain,
-        dt: f64,
-    ) -> Result<Self> {
+    /// A controller for the walker on `terrain`.
+    pub fn new(params: SimbiconParams, model: RobotModel, terrain: Terrain) -> Result<Self> {
         params.validate()?;
         if model.name != "walker" || model.state_dim() != 18 {
             return Err(invalid("demo", "the SIMBICON controller drives the 7-link walker only"));
         }
-        Ok(Self {
-            params,
-            model,
-            terrain,
-            dt,
-            stance: 0,
-            phase: Phase::Lift,
-            phase_time: 0.0,
-            step_time: 0.0,
-            steps: 0,
-        })
+        Ok(Self { params, model, terrain, last_stance: None, steps: 0 })
     }
 
-    /// The current stance leg (0 or 1).
-    pub fn stance(&self) -> usize {
-        self.stance
-    }
-
-    /// The current phase.
-    pub fn phase(&self) -> Phase {
-        self.phase
-    }
-
-    /// How many steps (leg swaps) have been taken.
+    /// How many steps (changes of the stance leg between successive calls of
+    /// [`Simbicon::action`]) have been taken. It does not affect the torques.
     pub fn steps(&self) -> usize {
         self.steps
     }
 
-    /// Height of a foot's lowest point above the ground below it, m.
-    fn foot_clearance(&self, x: &[f64], leg: usize) -> f64 {
+    /// Ankle position of leg `leg`, m.
+    fn ankle(&self, poses: &[LinkPose], leg: usize) -> Vector2<f64> {
+        let shin = link::shin(leg);
+        poses[shin].point([0.0, -self.model.links[shin].length / 2.0])
+    }
+
+    /// Reads the gait from the state x (see the module documentation).
+    ///
+    /// Stance leg: of the feet whose lowest point is within `contact_distance` of the
+    /// ground, the one whose ankle is nearer the capture point ξ = p_com + τ v_com (x
+    /// components, τ = `capture_time`); with neither foot down, the lower one. A swing foot
+    /// coming down ahead of a body that moves forward takes over the stance when it touches,
+    /// as SIMBICON's foot strike does, and a body falling backward stands on its back foot.
+    pub fn gait(&self, x: &DVector<f64>) -> Gait {
+        let x = x.as_slice();
+        let p = &self.params;
         let poses = self.model.link_poses(&x[..9]);
+        let com = self.model.center_of_mass(&x[..9]);
+        let xi = com.x + p.capture_time * self.model.center_of_mass_velocity(x).x;
+        let clearance = [self.foot_clearance(&poses, 0), self.foot_clearance(&poses, 1)];
+        let reach = |leg: usize| (self.ankle(&poses, leg).x - xi).abs();
+        let down = clearance.map(|c| c < p.contact_distance);
+        let stance = match down {
+            [true, true] => usize::from(reach(1) < reach(0)),
+            [true, false] => 0,
+            [false, true] => 1,
+            [false, false] => usize::from(clearance[1] < clearance[0]),
+        };
+        let d = com.x - self.ankle(&poses, stance).x;
+        // The swing foot comes down once the capture point has left the stance foot, ahead
+        // (the end of a step) or behind (a body falling back needs a foot behind it).
+        let reach = (xi - self.ankle(&poses, stance).x).abs();
+        let r = ((reach - p.strike_distance) / p.blend_width + 0.5).clamp(0.0, 1.0);
+        Gait { stance, d, strike: r * r * (3.0 - 2.0 * r) }
+    }
+
+    /// Height of a foot's lowest point above the ground below it, m.
+    fn foot_clearance(&self, poses: &[LinkPose], leg: usize) -> f64 {
         let f = link::foot(leg);
         let (a, b) = self.model.link_segment(f, &poses[f]);
         let r = self.model.links[f].radius;
         (a.y - self.terrain.height(a.x)).min(b.y - self.terrain.height(b.x)) - r
     }
 
-    /// Advances the state machine by one time step given the state x_t, and returns the
-    /// torques u_t (clamped to the torque limits).
+    /// The torques u = g(x) (clamped to the torque limits) for the state x; counts a step when
+    /// the stance leg differs from the previous call's.
     pub fn action(&mut self, x: &DVector<f64>) -> DVector<f64> {
+        let gait = self.gait(x);
+        if self.last_stance.is_some_and(|s| s != gait.stance) {
+            self.steps += 1;
+        }
+        self.last_stance = Some(gait.stance);
+        self.torques(x, &gait)
+    }
+
+    /// The torques for the state x and the gait read from it.
+    fn torques(&self, x: &DVector<f64>, gait: &Gait) -> DVector<f64> {
         let x = x.as_slice();
-        self.advance(x);
         let p = &self.params;
-        let (s, w) = (self.stance, 1 - self.stance);
+        let (s, w) = (gait.stance, 1 - gait.stance);
         let q = |j: usize| x[3 + j];
         let qd = |j: usize| x[12 + j];
         let (torso, torso_w) = (x[2], x[11]);
-        let com = self.model.center_of_mass(&x[..9]);
         let com_v = self.model.center_of_mass_velocity(x);
         let poses = self.model.link_poses(&x[..9]);
-        let ankle =
-            poses[link::shin(s)].point([0.0, -self.model.links[link::shin(s)].length / 2.0]);
-        let d = com.x - ankle.x;
+        let targets = p.lift.blend(&p.strike, gait.strike);
         let mut u = DVector::zeros(6);
 
-        let targets = match self.phase {
-            Phase::Lift => &p.lift,
-            Phase::Strike => &p.strike,
-        };
         // Swing hip: thigh world angle φ = torso + hip.
-        let phi_target = targets.swing_hip + targets.c_d * d + targets.c_v * com_v.x;
+        let phi_target = targets.swing_hip + targets.c_d * gait.d + targets.c_v * com_v.x;
         let phi = torso + q(joint::hip(w));
         let phi_d = torso_w + qd(joint::hip(w));
         let tau_swing = p.kp_hip * (phi_target - phi) - p.kd_hip * phi_d;
@@ -307,28 +358,5 @@ impl Simbicon {
             u[k] = u[k].clamp(-j.torque_limit, j.torque_limit);
         }
         u
-    }
-
-    fn advance(&mut self, x: &[f64]) {
-        self.phase_time += self.dt;
-        self.step_time += self.dt;
-        match self.phase {
-            Phase::Lift if self.phase_time >= self.params.lift_duration => {
-                self.phase = Phase::Strike;
-                self.phase_time = 0.0;
-            }
-            Phase::Strike => {
-                let swing = 1 - self.stance;
-                let struck = self.foot_clearance(x, swing) < self.params.contact_distance;
-                if struck || self.step_time >= self.params.max_step_duration {
-                    self.stance = swing;
-                    self.phase = Phase::Lift;
-                    self.phase_time = 0.0;
-                    self.step_time = 0.0;
-                    self.steps += 1;
-                }
-            }
-            Phase::Lift => {}
-        }
     }
 }
