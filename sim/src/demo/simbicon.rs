@@ -8,10 +8,12 @@
 //! the walker's initial trajectories, a network of 50 hidden units left about a fifth of the
 //! torque unexplained with that machine. Here both are read from x (by forward kinematics
 //! against the known ground profile, [`Simbicon::gait`]):
-//! - stance leg s: of the feet within `contact_distance` of the ground, the one nearer the
-//!   capture point ξ = p_com + τ v_com (x components); with neither down, the lower one. A
-//!   swing foot that comes down ahead of a body moving forward takes the stance when it
-//!   touches (SIMBICON's foot strike), and a body falling backward stands on its back foot;
+//! - stance leg s: of the feet within `contact_distance` of the ground, the one nearer
+//!   ξ − b, with ξ = p_com + τ v_com the capture point (x components) and b =
+//!   `capture_offset`; with neither foot down, the lower one. A swing foot that comes down
+//!   ahead of a body moving forward takes the stance when it touches (SIMBICON's foot
+//!   strike), a body falling backward stands on its back foot, and a walker at rest between
+//!   its feet stands on the back one and falls forward into its first step;
 //! - Lift→Strike: the targets are (1 − α) `lift` + α `strike`, with α a smoothstep of the
 //!   distance |ξ − p_stance ankle| between `strike_distance` ∓ `blend_width`/2: the swing knee
 //!   is bent and the thigh driven forward while the capture point is over the stance foot,
@@ -89,26 +91,28 @@ impl PhaseTargets {
 /// swing hip) and the gains are SIMBICON's. The targets, `strike_distance`, `blend_width` and
 /// `capture_time` were found by the seeded random search of `examples/tune_demo.rs`
 /// (`SEED=1`: 10 s of walking on flat ground and on eight seeded 10° terrains, at 0.6 m/s),
-/// then refined by a local random search around that point (steps of 5–10% of each range)
-/// scored by |distance − 10 m| on the same grounds. The defaults walk at about 1 m/s.
+/// then refined by a local random search around that point (steps of 4–10% of each range)
+/// scored by |distance − 10 m| over 10 s and |distance − 3 m| over the first 3 s, on the
+/// same grounds plus four flat starts perturbed as in `configs/walker-10.toml`. The
+/// defaults walk at 0.9–1.2 m/s on all thirteen.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimbiconParams {
     /// Horizontal distance |ξ − p_stance ankle| from the stance ankle to the capture point at
-    /// the middle of the Lift→Strike blend, m. Default 0.584.
+    /// the middle of the Lift→Strike blend, m. Default 0.6.
     pub strike_distance: f64,
     /// Width of the Lift→Strike blend in that distance, m: `Lift` below
     /// strike_distance − blend_width/2, `Strike` above strike_distance + blend_width/2, a
-    /// smoothstep between. Default 0.11.
+    /// smoothstep between. Default 0.093.
     pub blend_width: f64,
-    /// Targets of the `Lift` state. Default φ_0 = 0.374, c_d = 0.289, c_v = 0.137, swing knee
-    /// −1.5, swing ankle 0.275 (relative to the ground slope), stance knee −0.297, stance
-    /// ankle 0.115.
+    /// Targets of the `Lift` state. Default φ_0 = 0.383, c_d = 0.461, c_v = 0.171, swing knee
+    /// −1.5, swing ankle 0.271 (relative to the ground slope), stance knee −0.29, stance
+    /// ankle 0.099.
     pub lift: PhaseTargets,
-    /// Targets of the `Strike` state. Default φ_0 = −0.112, c_d = 0.294, c_v = 0, swing knee
-    /// −0.05, swing ankle −0.033, stance knee 0, stance ankle −0.002.
+    /// Targets of the `Strike` state. Default φ_0 = −0.199, c_d = 0.34, c_v = 0.007, swing
+    /// knee −0.05, swing ankle 0.012, stance knee −0.01, stance ankle 0.065.
     pub strike: PhaseTargets,
-    /// Torso world angle target (negative leans forward). Default −0.009.
+    /// Torso world angle target (negative leans forward). Default −0.032.
     pub torso_angle: f64,
     /// Hip PD stiffness (swing thigh in the world frame). Default 90 (see the gains note above).
     pub kp_hip: f64,
@@ -118,7 +122,7 @@ pub struct SimbiconParams {
     pub kp_knee: f64,
     /// Knee damping gain. Default 9.
     pub kd_knee: f64,
-    /// Ankle stiffness. Default 88.8.
+    /// Ankle stiffness. Default 88.3.
     pub kp_ankle: f64,
     /// Ankle damping gain. Default 4.
     pub kd_ankle: f64,
@@ -127,8 +131,13 @@ pub struct SimbiconParams {
     /// Torso damping gain. Default 9.
     pub kd_torso: f64,
     /// Horizon τ of the capture point ξ = p_com + τ v_com that picks the stance foot in double
-    /// support and the Lift→Strike blend, s. Default 0.101.
+    /// support and the Lift→Strike blend, s. Default 0.074.
     pub capture_time: f64,
+    /// In double support the stance foot is the one nearer ξ − capture_offset, m: the front
+    /// foot takes the stance once the capture point is this far ahead of the midpoint of the
+    /// ankles, so that a walker at rest between its feet stands on the back one and falls
+    /// forward. Default 0.064.
+    pub capture_offset: f64,
     /// A foot touches the ground when its lowest point is within this of the ground, m.
     /// Default 0.01.
     pub contact_distance: f64,
@@ -137,36 +146,37 @@ pub struct SimbiconParams {
 impl Default for SimbiconParams {
     fn default() -> Self {
         Self {
-            strike_distance: 0.584,
-            blend_width: 0.11,
+            strike_distance: 0.6,
+            blend_width: 0.093,
             lift: PhaseTargets {
-                swing_hip: 0.374,
-                c_d: 0.289,
-                c_v: 0.137,
+                swing_hip: 0.383,
+                c_d: 0.461,
+                c_v: 0.171,
                 swing_knee: -1.5,
-                swing_ankle: 0.275,
-                stance_knee: -0.297,
-                stance_ankle: 0.115,
+                swing_ankle: 0.271,
+                stance_knee: -0.29,
+                stance_ankle: 0.099,
             },
             strike: PhaseTargets {
-                swing_hip: -0.112,
-                c_d: 0.294,
-                c_v: 0.0,
+                swing_hip: -0.199,
+                c_d: 0.34,
+                c_v: 0.007,
                 swing_knee: -0.05,
-                swing_ankle: -0.033,
-                stance_knee: 0.0,
-                stance_ankle: -0.002,
+                swing_ankle: 0.012,
+                stance_knee: -0.01,
+                stance_ankle: 0.065,
             },
-            torso_angle: -0.009,
+            torso_angle: -0.032,
             kp_hip: 90.0,
             kd_hip: 9.0,
             kp_knee: 90.0,
             kd_knee: 9.0,
-            kp_ankle: 88.8,
+            kp_ankle: 88.3,
             kd_ankle: 4.0,
             kp_torso: 90.0,
             kd_torso: 9.0,
-            capture_time: 0.101,
+            capture_time: 0.074,
+            capture_offset: 0.064,
             contact_distance: 0.01,
         }
     }
@@ -213,9 +223,11 @@ impl SimbiconParams {
                 return Err(invalid(name, "targets and feedback gains must be finite"));
             }
         }
-        for (name, v) in
-            [("demo.torso_angle", self.torso_angle), ("demo.strike_distance", self.strike_distance)]
-        {
+        for (name, v) in [
+            ("demo.torso_angle", self.torso_angle),
+            ("demo.strike_distance", self.strike_distance),
+            ("demo.capture_offset", self.capture_offset),
+        ] {
             if !v.is_finite() {
                 return Err(invalid(name, "must be finite"));
             }
@@ -273,10 +285,9 @@ impl Simbicon {
     /// Reads the gait from the state x (see the module documentation).
     ///
     /// Stance leg: of the feet whose lowest point is within `contact_distance` of the
-    /// ground, the one whose ankle is nearer the capture point ξ = p_com + τ v_com (x
-    /// components, τ = `capture_time`); with neither foot down, the lower one. A swing foot
-    /// coming down ahead of a body that moves forward takes over the stance when it touches,
-    /// as SIMBICON's foot strike does, and a body falling backward stands on its back foot.
+    /// ground, the one whose ankle is nearer ξ − `capture_offset`, where ξ = p_com + τ v_com
+    /// is the capture point (x components, τ = `capture_time`); with neither foot down, the
+    /// lower one.
     pub fn gait(&self, x: &DVector<f64>) -> Gait {
         let x = x.as_slice();
         let p = &self.params;
@@ -284,7 +295,7 @@ impl Simbicon {
         let com = self.model.center_of_mass(&x[..9]);
         let xi = com.x + p.capture_time * self.model.center_of_mass_velocity(x).x;
         let clearance = [self.foot_clearance(&poses, 0), self.foot_clearance(&poses, 1)];
-        let reach = |leg: usize| (self.ankle(&poses, leg).x - xi).abs();
+        let reach = |leg: usize| (self.ankle(&poses, leg).x - (xi - p.capture_offset)).abs();
         let down = clearance.map(|c| c < p.contact_distance);
         let stance = match down {
             [true, true] => usize::from(reach(1) < reach(0)),
