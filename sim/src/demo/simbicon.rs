@@ -5,9 +5,10 @@
 //! The controller is a function of the state, u = g(x): a policy π(u|x) is fitted to its
 //! rollouts, and cannot reproduce torques that depend on anything the state does not hold.
 //! SIMBICON's state machine does: a timed `Lift` state and a remembered stance leg. Fitted to
-//! the walker's initial trajectories, a network of 50 hidden units left about a fifth of the
-//! torque unexplained with that machine. Here both are read from x (by forward kinematics
-//! against the known ground profile, [`Simbicon::gait`]):
+//! the nominal of `configs/walker-10.toml`'s initial trajectories (1200 pairs (x̂_t, û_t),
+//! 2000 iterations of the policy fit), a 10-unit network left 36% of the rms torque
+//! unexplained with that machine, and leaves 19% with this controller. Here both are read
+//! from x, by forward kinematics against the known ground profile ([`Simbicon::gait`]):
 //! - stance leg s: of the feet within `contact_distance` of the ground, the one nearer
 //!   ξ − b, with ξ = p_com + τ v_com the capture point (x components) and b =
 //!   `capture_offset`; with neither foot down, the lower one. A swing foot that comes down
@@ -244,7 +245,8 @@ pub struct Gait {
     pub stance: usize,
     /// Horizontal distance d from the stance ankle to the centre of mass, m.
     pub d: f64,
-    /// Weight of the `Strike` targets, α(d) ∈ [0, 1] (0: `Lift`).
+    /// Weight α ∈ [0, 1] of the `Strike` targets (0: `Lift`), a smoothstep of the distance
+    /// |ξ − p_stance ankle| from the stance ankle to the capture point.
     pub strike: f64,
 }
 
