@@ -47,6 +47,11 @@ pub struct TrajectoryDistribution {
     pub initial_mean: Doubles,
     /// Covariance of p(x_1): n·n.
     pub initial_cov: Doubles,
+    /// A_t by its lower triangle, T·m(m+1)/2 (for each t and column j, rows j..m); set
+    /// instead of `a_cov` when every A_t is exactly symmetric.
+    pub a_cov_lower: Doubles,
+    /// S_t by its lower triangle, T·n(n+1)/2, as `a_cov_lower`.
+    pub s_cov_lower: Doubles,
 }
 
 /// States sampled from q(x_t): the same number at every time step.
@@ -152,6 +157,8 @@ impl Message for TrajectoryDistribution {
         encode_doubles(8, &self.s_cov, buf);
         encode_doubles(9, &self.initial_mean, buf);
         encode_doubles(10, &self.initial_cov, buf);
+        encode_doubles(11, &self.a_cov_lower, buf);
+        encode_doubles(12, &self.s_cov_lower, buf);
     }
 
     fn merge_field(
@@ -178,6 +185,10 @@ impl Message for TrajectoryDistribution {
                 .map_err(within(NAME, "initial_mean")),
             10 => merge_doubles(wire_type, &mut self.initial_cov, buf, ctx)
                 .map_err(within(NAME, "initial_cov")),
+            11 => merge_doubles(wire_type, &mut self.a_cov_lower, buf, ctx)
+                .map_err(within(NAME, "a_cov_lower")),
+            12 => merge_doubles(wire_type, &mut self.s_cov_lower, buf, ctx)
+                .map_err(within(NAME, "s_cov_lower")),
             _ => encoding::skip_field(wire_type, tag, buf, ctx),
         }
     }
@@ -193,6 +204,8 @@ impl Message for TrajectoryDistribution {
             + doubles_len(8, &self.s_cov)
             + doubles_len(9, &self.initial_mean)
             + doubles_len(10, &self.initial_cov)
+            + doubles_len(11, &self.a_cov_lower)
+            + doubles_len(12, &self.s_cov_lower)
     }
 
     fn clear(&mut self) {
@@ -269,6 +282,10 @@ mod tests {
         initial_mean: Vec<f64>,
         #[prost(double, repeated, tag = "10")]
         initial_cov: Vec<f64>,
+        #[prost(double, repeated, tag = "11")]
+        a_cov_lower: Vec<f64>,
+        #[prost(double, repeated, tag = "12")]
+        s_cov_lower: Vec<f64>,
     }
 
     /// The same fields, each element as its own unpacked field (legal protobuf for a
@@ -301,6 +318,10 @@ mod tests {
             s_cov: values(4800, 0.5),
             initial_mean: Vec::new(),
             initial_cov: values(16, 0.6),
+            // Both forms of the covariances at once: the codec carries fields, the
+            // conversion decides what they may hold together.
+            a_cov_lower: values(900, 0.7),
+            s_cov_lower: values(3000, 0.8),
         }
     }
 
@@ -316,6 +337,8 @@ mod tests {
             s_cov: r.s_cov.as_slice().into(),
             initial_mean: r.initial_mean.as_slice().into(),
             initial_cov: r.initial_cov.as_slice().into(),
+            a_cov_lower: r.a_cov_lower.as_slice().into(),
+            s_cov_lower: r.s_cov_lower.as_slice().into(),
         }
     }
 
@@ -336,6 +359,8 @@ mod tests {
             && wire_bits(&a.s_cov) == bits(&r.s_cov)
             && wire_bits(&a.initial_mean) == bits(&r.initial_mean)
             && wire_bits(&a.initial_cov) == bits(&r.initial_cov)
+            && wire_bits(&a.a_cov_lower) == bits(&r.a_cov_lower)
+            && wire_bits(&a.s_cov_lower) == bits(&r.s_cov_lower)
     }
 
     #[test]

@@ -146,6 +146,54 @@ pub fn unpack_matrices(
         .collect()
 }
 
+/// Splits a packed field of `count` lower triangles (for each column j, rows j..k of column
+/// j) into symmetric k×k matrices, mirroring each triangle; all values finite.
+pub fn unpack_lower_triangles(
+    field: &str,
+    data: &(impl Packed + ?Sized),
+    count: usize,
+    k: usize,
+) -> Result<Vec<DMatrix<f64>>, FieldError> {
+    let len = k.checked_mul(k + 1).ok_or_else(|| FieldError::new(field, "shape overflows"))? / 2;
+    let data = data.reader();
+    check_shape(field, data.count(), count, len)?;
+    (0..count)
+        .map(|i| {
+            let mut m = DMatrix::zeros(k, k);
+            let values = m.as_mut_slice();
+            let mut start = i * len;
+            for j in 0..k {
+                let column = &mut values[j * k + j..(j + 1) * k];
+                data.read_into(start, column);
+                check_finite(field, column, start)?;
+                start += k - j;
+            }
+            // Row j right of the diagonal from column j below it.
+            for j in 0..k {
+                for r in j + 1..k {
+                    values[r * k + j] = values[j * k + r];
+                }
+            }
+            Ok(m)
+        })
+        .collect()
+}
+
+/// Whether every matrix equals its transpose bit for bit (so that its lower triangle alone
+/// carries it: −0.0 against 0.0 counts as a difference).
+pub fn exactly_symmetric(ms: &[DMatrix<f64>]) -> bool {
+    ms.iter().all(|m| {
+        let k = m.nrows();
+        let values = m.as_slice();
+        m.ncols() == k
+            && (0..k.saturating_sub(1)).all(|j| {
+                let below = &values[j * k + j + 1..(j + 1) * k];
+                let right = values[(j + 1) * k + j..].iter().step_by(k);
+                below.iter().zip(right).all(|(a, b)| a.to_bits() == b.to_bits())
+            })
+    })
+}
+
 /// A wire `uint32` count or dimension as `usize`, refusing values above `max` (so that a
 /// garbage shape cannot make a receiver allocate without bound).
 pub fn dim(field: &str, value: u32, max: usize) -> Result<usize, FieldError> {

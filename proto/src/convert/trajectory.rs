@@ -5,7 +5,10 @@ use std::sync::Arc;
 use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
 use nalgebra::DMatrix;
 
-use super::packing::{dim, pack_matrix_doubles, unpack_matrices, unpack_vectors, wire};
+use super::packing::{
+    dim, exactly_symmetric, pack_matrix_doubles, unpack_lower_triangles, unpack_matrices,
+    unpack_vectors, wire,
+};
 use crate::doubles::{Doubles, Slices};
 use crate::pb;
 use crate::status::FieldError;
@@ -21,6 +24,19 @@ enum Field {
     BigK,
     ACov,
     SCov,
+    /// A_t's lower triangles, column by column.
+    ACovLower,
+    /// S_t's lower triangles, column by column.
+    SCovLower,
+}
+
+/// For each matrix and each column j, rows j.. of column j: a slice of its storage.
+fn lower_triangles(ms: &[DMatrix<f64>], f: &mut dyn FnMut(&[f64])) {
+    for m in ms {
+        let k = m.nrows();
+        let values = m.as_slice();
+        (0..k).for_each(|j| f(&values[j * k + j..(j + 1) * k]));
+    }
 }
 
 /// One field of a q_i, sharing q_i's values (a clone of q_i is a reference count): the
@@ -36,6 +52,8 @@ impl Slices for SharedField {
             Field::BigK => q.big_k().iter().for_each(|m| f(m.as_slice())),
             Field::ACov => q.a_cov().iter().for_each(|m| f(m.as_slice())),
             Field::SCov => q.s_cov().iter().for_each(|m| f(m.as_slice())),
+            Field::ACovLower => lower_triangles(q.a_cov(), f),
+            Field::SCovLower => lower_triangles(q.s_cov(), f),
         }
     }
 }
@@ -53,6 +71,40 @@ impl Slices for SharedSamples {
     }
 }
 
+/// The message's covariance fields for `q`: A_t and S_t by their lower triangles when each
+/// field's matrices are exactly symmetric (the solvers' are; it saves a third of a walker
+/// q_i's bytes), else in full. Either way the receiver gets every value bit for bit.
+fn covariances(q: &TrajectoryDistribution) -> pb::TrajectoryDistribution {
+    let mut p = pb::TrajectoryDistribution::default();
+    if exactly_symmetric(q.a_cov()) {
+        p.a_cov_lower = shared(q, Field::ACovLower);
+    } else {
+        p.a_cov = shared(q, Field::ACov);
+    }
+    if exactly_symmetric(q.s_cov()) {
+        p.s_cov_lower = shared(q, Field::SCovLower);
+    } else {
+        p.s_cov = shared(q, Field::SCov);
+    }
+    p
+}
+
+/// A covariance field of `count` k×k matrices, from whichever of its two forms was sent.
+fn unpack_covariances(
+    (field, full): (&str, &Doubles),
+    (lower_field, lower): (&str, &Doubles),
+    count: usize,
+    k: usize,
+) -> Result<Vec<DMatrix<f64>>, FieldError> {
+    match (full.is_empty(), lower.is_empty()) {
+        (_, true) => unpack_matrices(field, full, count, k, k),
+        (true, false) => unpack_lower_triangles(lower_field, lower, count, k),
+        (false, false) => {
+            Err(FieldError::new(lower_field, format!("is set together with {field}; send one")))
+        }
+    }
+}
+
 impl From<&TrajectoryDistribution> for pb::TrajectoryDistribution {
     fn from(q: &TrajectoryDistribution) -> Self {
         Self {
@@ -62,10 +114,9 @@ impl From<&TrajectoryDistribution> for pb::TrajectoryDistribution {
             x_hat: shared(q, Field::XHat),
             u_hat: shared(q, Field::UHat),
             big_k: shared(q, Field::BigK),
-            a_cov: shared(q, Field::ACov),
-            s_cov: shared(q, Field::SCov),
             initial_mean: q.initial().mean().as_slice().into(),
             initial_cov: q.initial().cov().as_slice().into(),
+            ..covariances(q)
         }
     }
 }
@@ -95,17 +146,20 @@ impl TryFrom<pb::TrajectoryDistribution> for TrajectoryDistribution {
             x_hat: unpack_vectors("x_hat", &p.x_hat, t, n)?,
             u_hat: unpack_vectors("u_hat", &p.u_hat, t, m)?,
             big_k: unpack_matrices("big_k", &p.big_k, t, m, n)?,
-            a_cov: unpack_matrices("a_cov", &p.a_cov, t, m, m)?,
-            s_cov: unpack_matrices("s_cov", &p.s_cov, t, n, n)?,
+            a_cov: unpack_covariances(("a_cov", &p.a_cov), ("a_cov_lower", &p.a_cov_lower), t, m)?,
+            s_cov: unpack_covariances(("s_cov", &p.s_cov), ("s_cov_lower", &p.s_cov_lower), t, n)?,
             initial,
         };
         TrajectoryDistribution::new(parts).map_err(|e| {
-            // Core names the quantity with its time step (`a_cov[3]`); keep only the field.
+            // Core names the quantity with its time step (`a_cov[3]`); keep only the field,
+            // as it was sent.
             let f = FieldError::from_core("", &e);
-            FieldError::new(
-                f.field.trim_start_matches('.').split('[').next().unwrap_or(""),
-                f.reason,
-            )
+            let field = match f.field.trim_start_matches('.').split('[').next().unwrap_or("") {
+                "a_cov" if !p.a_cov_lower.is_empty() => "a_cov_lower",
+                "s_cov" if !p.s_cov_lower.is_empty() => "s_cov_lower",
+                other => other,
+            };
+            FieldError::new(field, f.reason)
         })
     }
 }
@@ -184,12 +238,76 @@ mod tests {
         v.into()
     }
 
+    /// Every double of q's covariances, as bits.
+    fn covariance_bits(q: &TrajectoryDistribution) -> Vec<u64> {
+        q.a_cov().iter().chain(q.s_cov()).flat_map(|m| m.iter().map(|v| v.to_bits())).collect()
+    }
+
     #[test]
     fn trajectory_round_trips_bitwise() {
         let original = q(5, 3, 2);
         let wire = pb::TrajectoryDistribution::from(&original);
+        // Exactly symmetric covariances travel as lower triangles: 5 × 3 and 5 × 6 doubles.
+        assert!(wire.a_cov.is_empty() && wire.s_cov.is_empty());
+        assert_eq!((wire.a_cov_lower.len(), wire.s_cov_lower.len()), (15, 30));
         let back = TrajectoryDistribution::try_from(wire).expect("decodes");
         assert_eq!(back, original);
+        assert_eq!(covariance_bits(&back), covariance_bits(&original));
+    }
+
+    /// Matrices that are symmetric only within core's tolerance, or whose mirrored entries
+    /// differ in sign of zero, go in full, so that they too arrive bit for bit.
+    #[test]
+    fn nearly_symmetric_covariances_travel_in_full() {
+        let mut parts = q(4, 3, 2).into_parts();
+        parts.s_cov[2][(0, 1)] += 1e-12;
+        parts.a_cov[1][(0, 1)] = 0.0;
+        parts.a_cov[1][(1, 0)] = -0.0;
+        let original = TrajectoryDistribution::new(parts).expect("within the tolerance");
+        let wire = pb::TrajectoryDistribution::from(&original);
+        assert!(wire.a_cov_lower.is_empty() && wire.s_cov_lower.is_empty());
+        assert_eq!((wire.a_cov.len(), wire.s_cov.len()), (16, 36));
+        let back = TrajectoryDistribution::try_from(wire).expect("decodes");
+        assert_eq!(covariance_bits(&back), covariance_bits(&original));
+    }
+
+    /// A sender may use either form for each field; both at once is refused.
+    #[test]
+    fn full_covariances_are_accepted_and_both_forms_at_once_refused() {
+        let original = q(4, 3, 2);
+        let mut wire = pb::TrajectoryDistribution::from(&original);
+        wire.s_cov = pack_matrix_doubles(original.s_cov());
+        wire.s_cov_lower = Doubles::default();
+        let back = TrajectoryDistribution::try_from(wire.clone()).expect("full S_t");
+        assert_eq!(covariance_bits(&back), covariance_bits(&original));
+        wire.s_cov_lower = pb::TrajectoryDistribution::from(&original).s_cov_lower;
+        let e = TrajectoryDistribution::try_from(wire).expect_err("both forms of S_t");
+        assert_eq!(e.field, "s_cov_lower");
+        assert!(e.reason.contains("s_cov"), "{}", e.reason);
+    }
+
+    #[test]
+    fn bad_lower_triangles_name_their_field() {
+        let wire = || pb::TrajectoryDistribution::from(&q(4, 3, 2));
+        let mut short = wire();
+        short.s_cov_lower = edited(&short.s_cov_lower, |v| {
+            v.pop();
+        });
+        assert_eq!(
+            TrajectoryDistribution::try_from(short).expect_err("short").field,
+            "s_cov_lower"
+        );
+        let mut nan = wire();
+        nan.s_cov_lower = edited(&nan.s_cov_lower, |v| v[13] = f64::NAN);
+        assert_eq!(TrajectoryDistribution::try_from(nan).expect_err("nan").field, "s_cov_lower");
+        let mut indefinite = wire();
+        // Step 2's A_t: diagonal entries −1 (its triangle is doubles 6..9: a00, a10, a11).
+        indefinite.a_cov_lower = edited(&indefinite.a_cov_lower, |v| {
+            v[6] = -1.0;
+            v[8] = -1.0;
+        });
+        let e = TrajectoryDistribution::try_from(indefinite).expect_err("indefinite");
+        assert_eq!(e.field, "a_cov_lower");
     }
 
     #[test]
@@ -207,8 +325,10 @@ mod tests {
         let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
         wire.x_hat = edited(&wire.x_hat, |v| v[5] = f64::NAN);
         assert_eq!(TrajectoryDistribution::try_from(wire).expect_err("nan").field, "x_hat");
-        let mut wire = pb::TrajectoryDistribution::from(&q(4, 3, 2));
-        wire.a_cov = edited(&wire.a_cov, |v| v[..4].fill(-1.0));
+        let original = q(4, 3, 2);
+        let mut wire = pb::TrajectoryDistribution::from(&original);
+        wire.a_cov = edited(&pack_matrix_doubles(original.a_cov()), |v| v[..4].fill(-1.0));
+        wire.a_cov_lower = Doubles::default();
         assert_eq!(TrajectoryDistribution::try_from(wire).expect_err("indefinite").field, "a_cov");
     }
 
