@@ -1,6 +1,7 @@
 //! The SIMBICON-style controller walks for 10 s without falling on flat ground and on four
 //! seeded 10° terrains, with torques that do not chatter from one control step to the next,
-//! and its torques are a function of the state alone.
+//! and its torques are a function of the state alone; configs written for the timed state
+//! machine it replaced still load.
 
 mod common;
 
@@ -60,4 +61,20 @@ fn demo_action_is_a_function_of_the_state() {
         assert!(stances.iter().all(|&n| n > 100), "condition {i}: stance counts {stances:?}");
         assert!(lift > 100 && strike > 50, "condition {i}: {lift} Lift and {strike} α > 0.5 steps");
     }
+}
+
+/// Run directories written with the timed state machine hold its two removed fields at their
+/// defaults; those still load, and setting either to anything else is an error naming it.
+#[test]
+fn removed_timer_fields_load_at_their_old_defaults_only() {
+    use cgps_sim::demo::SimbiconParams;
+    let parse = |text: &str| toml::from_str::<SimbiconParams>(text).expect("parses").validate();
+    assert!(parse("lift_duration = 0.253\nmax_step_duration = 0.8\nkp_hip = 90.0").is_ok());
+    for text in ["lift_duration = 0.3", "max_step_duration = 1.0"] {
+        let err = parse(text).expect_err("an override of a removed field");
+        let field = text.split(' ').next().expect("a field name");
+        assert!(err.to_string().contains(field), "{text}: {err}");
+    }
+    let written = toml::to_string(&SimbiconParams::default()).expect("serializes");
+    assert!(!written.contains("lift_duration") && !written.contains("max_step_duration"));
 }

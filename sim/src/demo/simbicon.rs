@@ -139,6 +139,15 @@ pub struct SimbiconParams {
     /// ankles, so that a walker at rest between its feet stands on the back one and falls
     /// forward. Default 0.064.
     pub capture_offset: f64,
+    /// Removed: the timed state machine's `Lift` duration, s. Run directories written before
+    /// the gait was read from the state hold its default, 0.253; that value is read (and has
+    /// no effect) so that they still load, and any other value is an error.
+    #[serde(skip_serializing)]
+    pub lift_duration: Option<f64>,
+    /// Removed: the timed state machine's longest step, s. As for `lift_duration`, only its
+    /// old default 0.8 is read.
+    #[serde(skip_serializing)]
+    pub max_step_duration: Option<f64>,
     /// A foot touches the ground when its lowest point is within this of the ground, m.
     /// Default 0.01.
     pub contact_distance: f64,
@@ -178,6 +187,8 @@ impl Default for SimbiconParams {
             kd_torso: 9.0,
             capture_time: 0.074,
             capture_offset: 0.064,
+            lift_duration: None,
+            max_step_duration: None,
             contact_distance: 0.01,
         }
     }
@@ -231,6 +242,18 @@ impl SimbiconParams {
         ] {
             if !v.is_finite() {
                 return Err(invalid(name, "must be finite"));
+            }
+        }
+        for (name, v, old_default) in [
+            ("demo.lift_duration", self.lift_duration, 0.253),
+            ("demo.max_step_duration", self.max_step_duration, 0.8),
+        ] {
+            if v.is_some_and(|v| v != old_default) {
+                return Err(invalid(
+                    name,
+                    "removed: the step's phase is read from the state (strike_distance, \
+                     blend_width, capture_time, capture_offset)",
+                ));
             }
         }
         Ok(())
