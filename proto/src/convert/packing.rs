@@ -89,11 +89,15 @@ fn check_shape(field: &str, doubles: usize, count: usize, len: usize) -> Result<
     Ok(())
 }
 
+/// Whether every value is finite: without early exit, so that it vectorizes.
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().fold(true, |ok, v| ok & v.is_finite())
+}
+
 /// Checks that every value is finite; `offset` is the index of `values[0]` in its field.
 fn check_finite(field: &str, values: &[f64], offset: usize) -> Result<(), FieldError> {
-    // Without early exit, so that it vectorizes: the scan runs right after each item is
-    // written, while it is in cache.
-    if values.iter().fold(true, |ok, v| ok & v.is_finite()) {
+    // The scan runs right after each item is written, while it is in cache.
+    if all_finite(values) {
         return Ok(());
     }
     let i = values.iter().position(|v| !v.is_finite()).unwrap_or(0);
@@ -163,15 +167,22 @@ pub fn unpack_lower_triangles(
             let values = m.as_mut_slice();
             let mut start = i * len;
             for j in 0..k {
-                let column = &mut values[j * k + j..(j + 1) * k];
-                data.read_into(start, column);
-                check_finite(field, column, start)?;
+                data.read_into(start, &mut values[j * k + j..(j + 1) * k]);
                 start += k - j;
             }
             // Row j right of the diagonal from column j below it.
             for j in 0..k {
                 for r in j + 1..k {
                     values[r * k + j] = values[j * k + r];
+                }
+            }
+            // The whole matrix in one scan (the mirrored entries are copies); the short
+            // columns one by one would not vectorize. On failure, find the packed index.
+            if !all_finite(values) {
+                let mut start = i * len;
+                for j in 0..k {
+                    check_finite(field, &values[j * k + j..(j + 1) * k], start)?;
+                    start += k - j;
                 }
             }
             Ok(m)
