@@ -116,39 +116,55 @@ impl JobRunner for EchoRunner {
     }
 }
 
+/// Starts an echo worker of one slot on loopback in this process, serving until `stop` turns
+/// true: its URL.
+pub async fn start_echo_worker(
+    worker_id: &str,
+    sleep: Duration,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) -> String {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let url = format!("http://{}", listener.local_addr().expect("addr"));
+    let settings = WorkerSettings {
+        worker_id: worker_id.into(),
+        // No coordinator: the worker's membership loop retries in the background and the
+        // benchmark's pool registers it directly.
+        coordinator_url: "http://127.0.0.1:9".into(),
+        advertise_url: url.clone(),
+        max_jobs: 1,
+        token: None,
+        tls_ca: None,
+        tls: None,
+        drain_timeout: Duration::from_secs(1),
+    };
+    let runner: Arc<dyn JobRunner> = Arc::new(EchoRunner { sleep });
+    tokio::spawn(run_worker(settings, listener, None, runner, async move {
+        let _ = stop.wait_for(|s| *s).await;
+    }));
+    url
+}
+
+/// A scheduler over workers of one slot each at `urls`, registered directly.
+pub fn scheduler_over(urls: &[String]) -> Scheduler {
+    let metrics = Arc::new(Metrics::new());
+    let pool = WorkerPool::new(ClientOptions::default(), metrics.clone());
+    for (w, url) in urls.iter().enumerate() {
+        pool.register(&format!("bench-{w}"), url, 1).expect("register");
+    }
+    Scheduler { pool, metrics, job_timeout: Duration::from_secs(60), max_attempts: 3 }
+}
+
 /// Starts `count` in-process workers of one slot each on loopback and a scheduler over them.
 pub async fn scheduler_with_workers(
     count: usize,
     sleep: Duration,
 ) -> (Scheduler, tokio::sync::watch::Sender<bool>) {
-    let metrics = Arc::new(Metrics::new());
-    let pool = WorkerPool::new(ClientOptions::default(), metrics.clone());
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let runner: Arc<dyn JobRunner> = Arc::new(EchoRunner { sleep });
+    let mut urls = Vec::with_capacity(count);
     for w in 0..count {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
-        let url = format!("http://{}", listener.local_addr().expect("addr"));
-        let settings = WorkerSettings {
-            worker_id: format!("bench-{w}"),
-            // No coordinator: the worker's membership loop retries in the background and the
-            // pool below registers it directly.
-            coordinator_url: "http://127.0.0.1:9".into(),
-            advertise_url: url.clone(),
-            max_jobs: 1,
-            token: None,
-            tls_ca: None,
-            tls: None,
-            drain_timeout: Duration::from_secs(1),
-        };
-        let mut stop = stop_rx.clone();
-        tokio::spawn(run_worker(settings, listener, None, runner.clone(), async move {
-            let _ = stop.wait_for(|s| *s).await;
-        }));
-        pool.register(&format!("bench-{w}"), &url, 1).expect("register");
+        urls.push(start_echo_worker(&format!("bench-{w}"), sleep, stop_rx.clone()).await);
     }
-    let scheduler =
-        Scheduler { pool, metrics, job_timeout: Duration::from_secs(60), max_attempts: 3 };
-    (scheduler, stop_tx)
+    (scheduler_over(&urls), stop_tx)
 }
 
 /// The peak resident set of this process (VmHWM), in MiB.
@@ -163,7 +179,12 @@ pub fn peak_rss_mib() -> f64 {
 /// The on-CPU time of every live thread of this process (`/proc/self/task/*/schedstat`),
 /// seconds; NaN where that file does not exist.
 pub fn process_cpu_seconds() -> f64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return f64::NAN };
+    cpu_seconds_of("self")
+}
+
+/// [`process_cpu_seconds`] of process `pid` (`"self"` for this one).
+pub fn cpu_seconds_of(pid: &str) -> f64 {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return f64::NAN };
     let ns: u64 = tasks
         .flatten()
         .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
