@@ -115,25 +115,37 @@ impl Definiteness {
 
     /// Checks that a square matrix is symmetric positive definite; see [`spd`].
     pub fn spd(&mut self, what: &str, t: usize, m: &DMatrix<f64>) -> Result<()> {
+        self.spd_exact(what, t, m).map(drop)
+    }
+
+    /// [`Self::spd`], also telling whether the matrix equals its transpose bit for bit (the
+    /// symmetry test reads both triangles anyway): `Ok(true)` when it does.
+    pub fn spd_exact(&mut self, what: &str, t: usize, m: &DMatrix<f64>) -> Result<bool> {
         let n = square(what, t, m)?;
         let values = m.as_slice();
-        symmetric(what, t, values, n, amax(values).max(1.0))?;
+        let exact = symmetric(what, t, values, n, amax(values).max(1.0))?;
         // The matrix as it is (nalgebra factorizes a clone).
         let l = self.lower_triangle(values, n);
         if !cholesky_in_place(l, n) {
             return Err(CoreError::NotPositiveDefinite { what: what.to_string(), t });
         }
-        Ok(())
+        Ok(exact)
     }
 
     /// Checks that a square matrix is symmetric positive semidefinite; see [`psd`].
     pub fn psd(&mut self, what: &str, t: usize, m: &DMatrix<f64>) -> Result<()> {
+        self.psd_exact(what, t, m).map(drop)
+    }
+
+    /// [`Self::psd`], also telling whether the matrix equals its transpose bit for bit:
+    /// `Ok(true)` when it does.
+    pub fn psd_exact(&mut self, what: &str, t: usize, m: &DMatrix<f64>) -> Result<bool> {
         let n = square(what, t, m)?;
         let values = m.as_slice();
         let scale = amax(values).max(1.0);
-        symmetric(what, t, values, n, scale)?;
+        let exact = symmetric(what, t, values, n, scale)?;
         if n == 0 {
-            return Ok(());
+            return Ok(exact);
         }
         // M + shift·I as nalgebra forms it: the diagonal gets 1·shift and every other entry
         // 0·shift (+0 for a finite scale, NaN for an infinite one).
@@ -150,7 +162,7 @@ impl Definiteness {
         if !cholesky_in_place(l, n) {
             return Err(CoreError::NotPositiveDefinite { what: what.to_string(), t });
         }
-        Ok(())
+        Ok(exact)
     }
 
     /// The buffer as an n×n column-major matrix holding the lower triangle (diagonal included)
@@ -259,16 +271,23 @@ fn amax(values: &[f64]) -> f64 {
 }
 
 /// Checks `|M_ij − M_ji| <= SYMMETRY_TOL·scale` for every pair, on the n×n column-major
-/// `values`.
-fn symmetric(what: &str, t: usize, values: &[f64], n: usize, scale: f64) -> Result<()> {
+/// `values`: `Ok(true)` when moreover every pair is equal bit for bit (so −0.0 against 0.0
+/// is a difference).
+fn symmetric(what: &str, t: usize, values: &[f64], n: usize, scale: f64) -> Result<bool> {
     let tol = SYMMETRY_TOL * scale;
+    let mut exact = true;
     for j in 0..n.saturating_sub(1) {
         // Column j below the diagonal, M_ij for i > j, against row j right of it, M_ji.
         let below = &values[j * n + j + 1..(j + 1) * n];
         let right = values[(j + 1) * n + j..].iter().step_by(n);
-        if below.iter().zip(right).any(|(a, b)| (a - b).abs() > tol) {
+        let mut asymmetric = false;
+        for (a, b) in below.iter().zip(right) {
+            asymmetric |= (a - b).abs() > tol;
+            exact &= a.to_bits() == b.to_bits();
+        }
+        if asymmetric {
             return Err(CoreError::NotPositiveDefinite { what: format!("{what} (asymmetric)"), t });
         }
     }
-    Ok(())
+    Ok(exact)
 }

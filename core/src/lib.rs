@@ -48,4 +48,4 @@ pub use linear_dynamics::{LinearDynamics, LinearDynamicsParts};
 pub use policy_linearization::{LinearGaussianPolicy, PolicyLinearization};
 pub use problem::{Condition, Problem, Split};
 pub use quadratic_cost::QuadraticCost;
-pub use trajectory::{InitialState, TrajectoryDistribution, TrajectoryParts};
+pub use trajectory::{ExactSymmetry, InitialState, TrajectoryDistribution, TrajectoryParts};

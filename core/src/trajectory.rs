@@ -13,6 +13,24 @@ use crate::error::{CoreError, Result};
 /// (n = 18, m = 6) takes about 1 µs to check.
 const CHECK_CHUNK: usize = 32;
 
+/// Whether every A_t, and every S_t, equals its transpose bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExactSymmetry {
+    /// Every A_t.
+    pub a_cov: bool,
+    /// Every S_t.
+    pub s_cov: bool,
+}
+
+impl ExactSymmetry {
+    /// Both fields exactly symmetric, the neutral element of [`Self::and`].
+    const ALL: Self = Self { a_cov: true, s_cov: true };
+
+    fn and(self, other: Self) -> Self {
+        Self { a_cov: self.a_cov && other.a_cov, s_cov: self.s_cov && other.s_cov }
+    }
+}
+
 /// The checks of time step t of `p`, in the order the fields are listed.
 fn check_step(
     p: &TrajectoryParts,
@@ -20,14 +38,16 @@ fn check_step(
     n: usize,
     m: usize,
     definiteness: &mut check::Definiteness,
-) -> Result<()> {
+) -> Result<ExactSymmetry> {
     check::vector(|| format!("x_hat[{t}]"), &p.x_hat[t], n)?;
     check::vector(|| format!("u_hat[{t}]"), &p.u_hat[t], m)?;
     check::matrix(|| format!("big_k[{t}]"), &p.big_k[t], m, n)?;
     check::matrix(|| format!("a_cov[{t}]"), &p.a_cov[t], m, m)?;
     check::matrix(|| format!("s_cov[{t}]"), &p.s_cov[t], n, n)?;
-    definiteness.spd("a_cov", t, &p.a_cov[t])?;
-    definiteness.psd("s_cov", t, &p.s_cov[t])
+    Ok(ExactSymmetry {
+        a_cov: definiteness.spd_exact("a_cov", t, &p.a_cov[t])?,
+        s_cov: definiteness.psd_exact("s_cov", t, &p.s_cov[t])?,
+    })
 }
 
 /// The initial-state distribution p(x_1) = N(mean, cov) of one condition.
@@ -92,6 +112,8 @@ impl InitialState {
 #[serde(try_from = "TrajectoryParts")]
 pub struct TrajectoryDistribution {
     parts: Arc<TrajectoryParts>,
+    /// Found by the checks of [`Self::new`]; a function of `parts`.
+    exact_symmetry: ExactSymmetry,
 }
 
 /// Serialized as its [`TrajectoryParts`], field for field, without copying them first.
@@ -156,16 +178,19 @@ impl TrajectoryDistribution {
         check::count("s_cov", &p.s_cov, horizon)?;
         // The time steps are checked in parallel, in chunks that each reuse one factorization
         // buffer; the error reported is the first in time order, as for one pass.
-        let chunks = horizon.div_ceil(CHECK_CHUNK);
-        let first_error = (0..chunks).into_par_iter().find_map_first(|c| {
-            let mut definiteness = check::Definiteness::new();
-            let steps = c * CHECK_CHUNK..((c + 1) * CHECK_CHUNK).min(horizon);
-            steps.into_iter().find_map(|t| check_step(&p, t, n, m, &mut definiteness).err())
-        });
-        if let Some(e) = first_error {
-            return Err(e);
-        }
-        Ok(Self { parts: Arc::new(p) })
+        let chunks: Vec<Result<ExactSymmetry>> = (0..horizon.div_ceil(CHECK_CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let mut definiteness = check::Definiteness::new();
+                let steps = c * CHECK_CHUNK..((c + 1) * CHECK_CHUNK).min(horizon);
+                steps.into_iter().try_fold(ExactSymmetry::ALL, |exact, t| {
+                    Ok(exact.and(check_step(&p, t, n, m, &mut definiteness)?))
+                })
+            })
+            .collect();
+        let exact_symmetry =
+            chunks.into_iter().try_fold(ExactSymmetry::ALL, |exact, c| Ok(exact.and(c?)))?;
+        Ok(Self { parts: Arc::new(p), exact_symmetry })
     }
 
     /// Takes the distribution apart, e.g. to modify it and rebuild it with [`Self::new`].
@@ -213,6 +238,12 @@ impl TrajectoryDistribution {
     /// State marginal covariances S_t (n×n).
     pub fn s_cov(&self) -> &[DMatrix<f64>] {
         &self.parts.s_cov
+    }
+
+    /// Whether every A_t, and every S_t, equals its transpose bit for bit, as the solvers
+    /// make them (then a lower triangle carries each). Found by the checks at construction.
+    pub fn exact_symmetry(&self) -> ExactSymmetry {
+        self.exact_symmetry
     }
 
     /// The initial-state distribution.

@@ -238,3 +238,23 @@ fn of_several_bad_steps_the_earliest_is_reported() {
         assert_eq!(non_finite(refused(q)), "x_hat[190]");
     }
 }
+
+/// The checks report whether each covariance field is symmetric bit for bit: a difference of
+/// one part in 10¹² (within the tolerance), or −0.0 mirrored by 0.0, at one step of one field
+/// clears that field's flag only.
+#[test]
+fn exact_symmetry_is_reported_per_field() {
+    let exact =
+        |p: TrajectoryParts| TrajectoryDistribution::new(p).expect("valid").exact_symmetry();
+    let both = exact(parts());
+    assert!(both.a_cov && both.s_cov);
+    let mut p = parts();
+    p.s_cov[BAD_T][(3, 1)] *= 1.0 + 1e-12;
+    let s_off = exact(p);
+    assert!(s_off.a_cov && !s_off.s_cov);
+    let mut p = parts();
+    p.a_cov[T - 1][(0, 4)] = 0.0;
+    p.a_cov[T - 1][(4, 0)] = -0.0;
+    let a_off = exact(p);
+    assert!(!a_off.a_cov && a_off.s_cov);
+}

@@ -190,21 +190,6 @@ pub fn unpack_lower_triangles(
         .collect()
 }
 
-/// Whether every matrix equals its transpose bit for bit (so that its lower triangle alone
-/// carries it: −0.0 against 0.0 counts as a difference).
-pub fn exactly_symmetric(ms: &[DMatrix<f64>]) -> bool {
-    ms.iter().all(|m| {
-        let k = m.nrows();
-        let values = m.as_slice();
-        m.ncols() == k
-            && (0..k.saturating_sub(1)).all(|j| {
-                let below = &values[j * k + j + 1..(j + 1) * k];
-                let right = values[(j + 1) * k + j..].iter().step_by(k);
-                below.iter().zip(right).all(|(a, b)| a.to_bits() == b.to_bits())
-            })
-    })
-}
-
 /// A wire `uint32` count or dimension as `usize`, refusing values above `max` (so that a
 /// garbage shape cannot make a receiver allocate without bound).
 pub fn dim(field: &str, value: u32, max: usize) -> Result<usize, FieldError> {

@@ -6,8 +6,7 @@ use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
 use nalgebra::DMatrix;
 
 use super::packing::{
-    dim, exactly_symmetric, pack_matrix_doubles, unpack_lower_triangles, unpack_matrices,
-    unpack_vectors, wire,
+    dim, pack_matrix_doubles, unpack_lower_triangles, unpack_matrices, unpack_vectors, wire,
 };
 use crate::doubles::{Doubles, Slices};
 use crate::pb;
@@ -76,12 +75,13 @@ impl Slices for SharedSamples {
 /// q_i's bytes), else in full. Either way the receiver gets every value bit for bit.
 fn covariances(q: &TrajectoryDistribution) -> pb::TrajectoryDistribution {
     let mut p = pb::TrajectoryDistribution::default();
-    if exactly_symmetric(q.a_cov()) {
+    let exact = q.exact_symmetry();
+    if exact.a_cov {
         p.a_cov_lower = shared(q, Field::ACovLower);
     } else {
         p.a_cov = shared(q, Field::ACov);
     }
-    if exactly_symmetric(q.s_cov()) {
+    if exact.s_cov {
         p.s_cov_lower = shared(q, Field::SCovLower);
     } else {
         p.s_cov = shared(q, Field::SCov);
