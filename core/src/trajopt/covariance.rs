@@ -155,6 +155,16 @@ pub fn covariance_pass(
     let mut outer = 0;
     let mut max_inner = 0;
     let mut last_change = f64::INFINITY;
+    if input.policy.is_some() {
+        // The starting K_t were chosen for the linearization at the old nominal. Where the
+        // dynamics change quickly along the trajectory (contacts), the same gains can be
+        // unstable in the new model, and S_t propagated with them grows without bound; A_t
+        // from Eq. 8 then follows M ⊇ (K − μπ_x) S (K − μπ_x)ᵀ, and a few passes do not
+        // recover (walker: tr S_t of 1e11 from gains that were stable one iteration before).
+        // Eq. 7 does not depend on S_t, so K_t is first recomputed in the new model with the
+        // current A_t, and S_t is propagated from those gains.
+        feedback_sweep(input, &mut big_k, &a_cov, params, &mut ws)?;
+    }
     while outer < outer_max {
         outer += 1;
         forward_s(input.lin, input.initial_cov, &big_k, &a_cov, &mut s_cov, &mut ws);
@@ -270,6 +280,56 @@ pub fn backward_sweep(
         value_update(ws, &big_k[t], terms.map(|p| (p, lambda)), t);
     }
     Ok(stats)
+}
+
+/// One backward sweep of Eq. 7 alone: K_t = μπ_x − (Q_uu + λA⁻¹)⁻¹ (Q_ux + Q_uu μπ_x) with
+/// the given A_t held fixed (K_t = −Q_uu⁻¹ Q_ux where λ_t = 0). Neither K_t nor V_xx depends on
+/// S_t, so this sweep needs no state covariance.
+pub fn feedback_sweep(
+    input: &CovarianceInput<'_>,
+    big_k: &mut [DMatrix<f64>],
+    a_cov: &[DMatrix<f64>],
+    params: &TrajOptParams,
+    ws: &mut CovarianceWorkspace,
+) -> Result<()> {
+    let horizon = input.quad.len();
+    ws.v_xx.fill(0.0);
+    for t in (0..horizon).rev() {
+        build_q(ws, input.lin, &input.quad.terms()[t], t, horizon);
+        regularize(ws, t, params)?;
+        let lambda = input.policy.map_or(0.0, |(_, lambda)| lambda[t]);
+        let terms = input.policy.map(|(terms, _)| terms).filter(|_| lambda > 0.0);
+        match terms {
+            None => {
+                big_k[t].copy_from(&ws.q_ux);
+                dense::cholesky_solve_in_place(&ws.chol, &mut big_k[t]);
+                big_k[t].neg_mut();
+            }
+            Some(terms) => {
+                if !dense::cholesky_into(&a_cov[t], &mut ws.h) {
+                    return Err(CoreError::NotPositiveDefinite { what: "a_cov".into(), t });
+                }
+                dense::cholesky_inverse_into(&ws.h, &mut ws.a_inv);
+                ws.h.copy_from(&ws.q_reg);
+                ws.h.zip_apply(&ws.a_inv, |h, a| *h += lambda * a);
+                if !dense::cholesky_into(&ws.h, &mut ws.chol) {
+                    return Err(CoreError::NotPositiveDefinite {
+                        what: "q_uu + lambda a_inv".into(),
+                        t,
+                    });
+                }
+                let mu_x = &terms.mu_x[t];
+                ws.diff.copy_from(&ws.q_ux);
+                dense::gemm_small(1.0, &ws.q_reg, mu_x, 1.0, &mut ws.diff);
+                big_k[t].copy_from(&ws.diff);
+                dense::cholesky_solve_in_place(&ws.chol, &mut big_k[t]);
+                big_k[t].neg_mut();
+                big_k[t] += mu_x;
+            }
+        }
+        value_update(ws, &big_k[t], terms.map(|p| (p, lambda)), t);
+    }
+    Ok(())
 }
 
 /// Q_xx, Q_ux, Q_uu at t from ℓ_t and V_xx of t + 1.

@@ -2,8 +2,15 @@
 //! on the real dynamics, accepted when the Lagrangian improves.
 //!
 //! The merit is the part of L(q) that the mean changes, with K_t, A_t and S_t held fixed (the
-//! paper's L(τ̂', K, A)): Σ_t ℓ_t(x̂'_t, û'_t) + Σ_t λ_t KL_t, the KL evaluated with the policy
-//! terms at the candidate nominal. The covariance part ½ tr(Σ_t ℓ_xu,xu) and the entropy are
+//! paper's L(τ̂', K, A)): Σ_t ℓ_t(x̂'_t, û'_t) + Σ_t λ_t KL_t. In KL_t the policy mean μπ_t is
+//! evaluated at the candidate nominal, while the policy Jacobian μπ_x,t of the feedback term
+//! ½ tr(A_t⁻¹ (K_t − μπ_x,t) S_t (K_t − μπ_x,t)ᵀ) stays the one of the old nominal, as in the
+//! mean pass (Eq. 3–5 hold μπ_x fixed). That term is the covariance pass's to reduce, by
+//! choosing K_t at the new nominal; letting the candidate's μπ_x into it rewards a step for
+//! reaching states where the policy's gain happens to be closer to the old K_t. With a
+//! nonlinear policy that pays for large increases of the cost and of the mean mismatch: on the
+//! walker, steps into a fall were accepted because the 10-unit policy's Jacobian is smaller
+//! there (RESULTS.md, "Walker"). The covariance part ½ tr(Σ_t ℓ_xu,xu) and the entropy are
 //! left out because they only change through relinearization, which the covariance pass
 //! accounts for afterwards.
 
@@ -49,12 +56,16 @@ pub struct Merit<'a> {
 }
 
 impl Merit<'_> {
-    /// Σ_t ℓ_t(x_t, u_t) + Σ_t λ_t KL_t at the nominal (x, u), with `terms` when already known.
+    /// Σ_t ℓ_t(x_t, u_t) + Σ_t λ_t KL_t at the nominal (x, u), with `terms` when already known
+    /// (at q's own nominal). For any other nominal, the policy mean is evaluated at (x, u) and
+    /// the policy Jacobian is taken from `jacobian_from`, the terms at q's nominal (see the
+    /// module documentation); `jacobian_from` is ignored when `terms` is given.
     pub fn evaluate(
         &self,
         x: &[DVector<f64>],
         u: &[DVector<f64>],
         terms: Option<&PolicyTerms>,
+        jacobian_from: Option<&PolicyTerms>,
     ) -> Result<f64> {
         let mut total: f64 = (0..x.len()).map(|t| self.cost.value(t, &x[t], &u[t])).sum();
         if let Some((source, lambda)) = &self.policy {
@@ -62,7 +73,11 @@ impl Merit<'_> {
             let terms = match terms {
                 Some(terms) => terms,
                 None => {
-                    owned = source.evaluate(x, self.q.s_cov())?;
+                    let mut at_candidate = source.evaluate(x, self.q.s_cov())?;
+                    if let Some(base) = jacobian_from {
+                        at_candidate.mu_x.clone_from(&base.mu_x);
+                    }
+                    owned = at_candidate;
                     &owned
                 }
             };
@@ -98,7 +113,7 @@ pub fn line_search(
     terms_before: Option<&PolicyTerms>,
 ) -> Result<LineSearchOutcome> {
     let q = merit.q;
-    let merit_before = merit.evaluate(q.x_hat(), q.u_hat(), terms_before)?;
+    let merit_before = merit.evaluate(q.x_hat(), q.u_hat(), terms_before, None)?;
     let mut outcome = LineSearchOutcome {
         alpha: 0.0,
         trials: 0,
@@ -117,7 +132,7 @@ pub fn line_search(
             Err(CoreError::Dynamics { .. } | CoreError::NonFinite { .. }) => continue,
             Err(e) => return Err(e),
         };
-        let value = match merit.evaluate(&x, &u, None) {
+        let value = match merit.evaluate(&x, &u, None, terms_before) {
             Ok(v) => v,
             Err(CoreError::NonFinite { .. }) => continue,
             Err(e) => return Err(e),
