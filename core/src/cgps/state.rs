@@ -13,7 +13,7 @@ use super::job::{TrajectoryJob, TrajectoryResult};
 use super::record::{Evaluation, IterationRecord, IterationTimings};
 use crate::duals::{Duals, LambdaStats};
 use crate::error::{CoreError, Result};
-use crate::fit::{self, FitData, FitGroup, FitReport};
+use crate::fit::{self, FitData, FitGroup, FitReport, StepWeights};
 use crate::kl;
 use crate::policy::GaussianMlpPolicy;
 use crate::policy_linearization::PolicyLinearization;
@@ -306,9 +306,20 @@ impl Cgps {
         let start = Instant::now();
         let mut pending =
             self.take_pending(Phase::ResultsApplied, "update_policy", "apply_results()")?;
+        // With equal step weights the mean is fitted to the reweighted set and Σπ is then set
+        // from the paper's weights, which is what the KL of Eq. 1 measures.
+        let mut sigma_data = None;
         let data = match self.config.algorithm {
             Algorithm::Cgps | Algorithm::NoConstraint => {
-                self.trajectory_training_set(&pending.results)?
+                let paper = self.trajectory_training_set(&pending.results)?;
+                match self.config.fit.step_weights {
+                    StepWeights::Paper => paper,
+                    StepWeights::Equal => {
+                        let equal = paper.with_equal_step_weights()?;
+                        sigma_data = Some(paper);
+                        equal
+                    }
+                }
             }
             Algorithm::CostWeightedRegression => {
                 let rollouts: Vec<_> = pending.results.iter().map(|r| r.rollouts.clone()).collect();
@@ -329,6 +340,10 @@ impl Cgps {
             }
         };
         let report = fit::fit_policy(&mut self.policy, &data, &self.config.fit)?;
+        if let Some(paper) = &sigma_data {
+            let sigma = fit::closed_form_sigma(paper, self.policy.min_std());
+            self.policy.set_sigma_diag(sigma)?;
+        }
         if self.config.algorithm == Algorithm::CostWeightedRegression {
             let sigma = baselines::cwr_sigma(&self.policy, &data);
             self.policy.set_sigma_diag(sigma)?;
