@@ -243,10 +243,7 @@ pub fn backward_sweep(
     let mut stats = SweepStats { max_inner: 0, a_change: 0.0 };
     ws.v_xx.fill(0.0);
     for t in (0..horizon).rev() {
-        build_q(ws, input.lin, &input.quad.terms()[t], t, horizon);
-        regularize(ws, t, params)?;
-        let lambda = input.policy.map_or(0.0, |(_, lambda)| lambda[t]);
-        let terms = input.policy.map(|(terms, _)| terms).filter(|_| lambda > 0.0);
+        let (terms, lambda) = prepare_step(ws, input, t, params)?;
         let a_before_change;
         match terms {
             None => {
@@ -295,10 +292,7 @@ pub fn feedback_sweep(
     let horizon = input.quad.len();
     ws.v_xx.fill(0.0);
     for t in (0..horizon).rev() {
-        build_q(ws, input.lin, &input.quad.terms()[t], t, horizon);
-        regularize(ws, t, params)?;
-        let lambda = input.policy.map_or(0.0, |(_, lambda)| lambda[t]);
-        let terms = input.policy.map(|(terms, _)| terms).filter(|_| lambda > 0.0);
+        let (terms, lambda) = prepare_step(ws, input, t, params)?;
         match terms {
             None => {
                 big_k[t].copy_from(&ws.q_ux);
@@ -330,6 +324,20 @@ pub fn feedback_sweep(
         value_update(ws, &big_k[t], terms.map(|p| (p, lambda)), t);
     }
     Ok(())
+}
+
+/// The start of step t of a backward sweep: Q at t from V_xx of t + 1, regularized, and the
+/// policy terms with λ_t (`None` where λ_t = 0, which is then plain LQG).
+fn prepare_step<'a>(
+    ws: &mut CovarianceWorkspace,
+    input: &CovarianceInput<'a>,
+    t: usize,
+    params: &TrajOptParams,
+) -> Result<(Option<&'a PolicyTerms>, f64)> {
+    build_q(ws, input.lin, &input.quad.terms()[t], t, input.quad.len());
+    regularize(ws, t, params)?;
+    let lambda = input.policy.map_or(0.0, |(_, lambda)| lambda[t]);
+    Ok((input.policy.map(|(terms, _)| terms).filter(|_| lambda > 0.0), lambda))
 }
 
 /// Q_xx, Q_ux, Q_uu at t from ℓ_t and V_xx of t + 1.
