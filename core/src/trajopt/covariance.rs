@@ -300,25 +300,11 @@ pub fn feedback_sweep(
                 big_k[t].neg_mut();
             }
             Some(terms) => {
-                if !dense::cholesky_into(&a_cov[t], &mut ws.h) {
-                    return Err(CoreError::NotPositiveDefinite { what: "a_cov".into(), t });
-                }
-                dense::cholesky_inverse_into(&ws.h, &mut ws.a_inv);
-                ws.h.copy_from(&ws.q_reg);
-                ws.h.zip_apply(&ws.a_inv, |h, a| *h += lambda * a);
-                if !dense::cholesky_into(&ws.h, &mut ws.chol) {
-                    return Err(CoreError::NotPositiveDefinite {
-                        what: "q_uu + lambda a_inv".into(),
-                        t,
-                    });
-                }
+                invert_a(ws, &a_cov[t], t)?;
+                factor_h(ws, lambda, t)?;
                 let mu_x = &terms.mu_x[t];
-                ws.diff.copy_from(&ws.q_ux);
-                dense::gemm_small(1.0, &ws.q_reg, mu_x, 1.0, &mut ws.diff);
-                big_k[t].copy_from(&ws.diff);
-                dense::cholesky_solve_in_place(&ws.chol, &mut big_k[t]);
-                big_k[t].neg_mut();
-                big_k[t] += mu_x;
+                r_into_diff(ws, mu_x);
+                gain_into(ws, mu_x, &mut big_k[t]);
             }
         }
         value_update(ws, &big_k[t], terms.map(|p| (p, lambda)), t);
@@ -403,16 +389,12 @@ fn iterate_k_a(
     t: usize,
     params: &TrajOptParams,
 ) -> Result<usize> {
-    if !dense::cholesky_into(a, &mut ws.h) {
-        return Err(CoreError::NotPositiveDefinite { what: "a_cov".into(), t });
-    }
-    dense::cholesky_inverse_into(&ws.h, &mut ws.a_inv);
+    invert_a(ws, a, t)?;
     ws.delta.copy_from(&u_hat[t]);
     ws.delta -= &terms.mu[t];
     let mu_x = &terms.mu_x[t];
     // R = Q_ux + Q_uu μπ_x (m×n) and P = R S Rᵀ (m×m).
-    ws.diff.copy_from(&ws.q_ux);
-    dense::gemm_small(1.0, &ws.q_reg, mu_x, 1.0, &mut ws.diff);
+    r_into_diff(ws, mu_x);
     dense::gemm_small(1.0, &ws.diff, s, 0.0, &mut ws.diff_s);
     ws.diff.transpose_to(&mut ws.diff_t);
     dense::gemm_small(1.0, &ws.diff_s, &ws.diff_t, 0.0, &mut ws.r_s_r);
@@ -420,11 +402,7 @@ fn iterate_k_a(
     for _ in 0..params.inner_iterations {
         used += 1;
         // Eq. 7 through H = Q_uu + λA⁻¹.
-        ws.h.copy_from(&ws.q_reg);
-        ws.h.zip_apply(&ws.a_inv, |h, a| *h += lambda * a);
-        if !dense::cholesky_into(&ws.h, &mut ws.chol) {
-            return Err(CoreError::NotPositiveDefinite { what: "q_uu + lambda a_inv".into(), t });
-        }
+        factor_h(ws, lambda, t)?;
         // M = Σπ + δδᵀ + H⁻¹ P H⁻¹.
         ws.m_half.copy_from(&ws.r_s_r);
         dense::cholesky_solve_in_place(&ws.chol, &mut ws.m_half);
@@ -441,12 +419,43 @@ fn iterate_k_a(
             break;
         }
     }
-    // K = μπ_x − H⁻¹ R with the last H.
+    // K with the last H.
+    gain_into(ws, mu_x, big_k);
+    Ok(used)
+}
+
+/// A⁻¹ into `ws.a_inv` (through its Cholesky factor, in `ws.h`).
+fn invert_a(ws: &mut CovarianceWorkspace, a: &DMatrix<f64>, t: usize) -> Result<()> {
+    if !dense::cholesky_into(a, &mut ws.h) {
+        return Err(CoreError::NotPositiveDefinite { what: "a_cov".into(), t });
+    }
+    dense::cholesky_inverse_into(&ws.h, &mut ws.a_inv);
+    Ok(())
+}
+
+/// The Cholesky factor of Eq. 7's H = Q_uu + λA⁻¹ into `ws.chol`, from `ws.q_reg` and
+/// `ws.a_inv`.
+fn factor_h(ws: &mut CovarianceWorkspace, lambda: f64, t: usize) -> Result<()> {
+    ws.h.copy_from(&ws.q_reg);
+    ws.h.zip_apply(&ws.a_inv, |h, a| *h += lambda * a);
+    if !dense::cholesky_into(&ws.h, &mut ws.chol) {
+        return Err(CoreError::NotPositiveDefinite { what: "q_uu + lambda a_inv".into(), t });
+    }
+    Ok(())
+}
+
+/// R = Q_ux + Q_uu μπ_x into `ws.diff`.
+fn r_into_diff(ws: &mut CovarianceWorkspace, mu_x: &DMatrix<f64>) {
+    ws.diff.copy_from(&ws.q_ux);
+    dense::gemm_small(1.0, &ws.q_reg, mu_x, 1.0, &mut ws.diff);
+}
+
+/// Eq. 7's gain K = μπ_x − H⁻¹ R, from `ws.chol` (H) and `ws.diff` (R).
+fn gain_into(ws: &CovarianceWorkspace, mu_x: &DMatrix<f64>, big_k: &mut DMatrix<f64>) {
     big_k.copy_from(&ws.diff);
     dense::cholesky_solve_in_place(&ws.chol, big_k);
     big_k.neg_mut();
     *big_k += mu_x;
-    Ok(used)
 }
 
 /// V_xx = Q_xx + Kᵀ Q_ux + Q_xu K + Kᵀ Q_uu K + λ Dᵀ A⁻¹ D (= 2 L_S, Eq. 6).
