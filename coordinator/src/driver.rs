@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use cgps_core::cgps::{Cgps, IterationRecord, TrajectoryResult};
+use cgps_core::fit::FitParams;
 use cgps_core::{Problem, Split};
 use cgps_sim::Task;
 use tracing::Instrument;
@@ -94,14 +95,29 @@ async fn build_task(handle: &RunHandle) -> Result<Arc<Task>, CoordinatorError> {
         .await?
 }
 
-/// Line 1 of Algorithm 1: the initial trajectory distributions and the fresh policy.
+/// Line 1 of Algorithm 1: the initial trajectory distributions and the fresh policy, fitted
+/// to the demonstration first if the task asks for it (`[task.init.demo_policy]`).
 async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, CoordinatorError> {
     let task = task.clone();
     let config = handle.config.cgps.clone();
     blocking(move || {
-        let initial =
-            task.initial_trajectories().map_err(|e| CoordinatorError::Task(e.to_string()))?;
-        Ok(Cgps::new(config, initial, task.state_dim(), task.action_dim(), task.policy_inputs())?)
+        let task_error = |e: cgps_sim::SimError| CoordinatorError::Task(e.to_string());
+        let initial = task.initial_trajectories().map_err(task_error)?;
+        let fit = config.fit.clone();
+        let mut cgps =
+            Cgps::new(config, initial, task.state_dim(), task.action_dim(), task.policy_inputs())?;
+        if let Some(p) = &task.spec().init.demo_policy {
+            let data = cgps_sim::demo::demo_policy_data(&task, p).map_err(task_error)?;
+            let params = FitParams { max_iterations: p.fit_iterations, ..fit };
+            let report = cgps.pretrain_policy(&data, &params)?;
+            tracing::info!(
+                samples = data.len(),
+                loss = report.loss_after,
+                seconds = report.seconds,
+                "policy fitted to the demonstration"
+            );
+        }
+        Ok(cgps)
     })
     .await?
 }

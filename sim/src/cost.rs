@@ -84,6 +84,7 @@ impl CostParams {
 pub struct TaskCost {
     params: CostParams,
     n: usize,
+    physical_n: usize,
     m: usize,
     terrain: Terrain,
 }
@@ -92,7 +93,7 @@ impl TaskCost {
     /// State layout as in [`crate::robots::RobotModel`]: x[0] root x, x[1] root y, x[2] root
     /// angle, x[dofs] root x velocity.
     pub fn new(params: CostParams, n: usize, m: usize, terrain: Terrain) -> Self {
-        Self { params, n, m, terrain }
+        Self { params, n, m, physical_n: n, terrain }
     }
 
     /// The parameters.
@@ -100,8 +101,16 @@ impl TaskCost {
         &self.params
     }
 
+    /// The same cost on a state extended past the physical state (the walker's gait
+    /// features): `n` ≥ the physical dimension; the extra entries carry no cost.
+    pub fn with_state_dim(mut self, n: usize) -> Self {
+        debug_assert!(n >= self.physical_n);
+        self.n = n;
+        self
+    }
+
     fn vx_index(&self) -> usize {
-        self.n / 2
+        self.physical_n / 2
     }
 
     /// The root height above the ground below it, p_y = y − h(x).

@@ -1,4 +1,12 @@
 //! [`RobotDynamics`]: a robot on its ground (and push) as a `cgps_core::Dynamics`.
+//!
+//! With gait features (a walker option, [`RobotDynamics::with_gait_features`]) the state is
+//! the physical state followed by [`GAIT_FEATURES`] entries read from it after every step: the
+//! stance leg (−1 for leg 0, +1 for leg 1), the Strike weight α and the distance d from the
+//! stance ankle to the centre of mass, as the demonstration controller reads them
+//! ([`Simbicon::gait`]). The step ignores the incoming feature entries and recomputes them from
+//! the new physical state, so the dynamics stay a Markov function of the physical state; the
+//! policy sees the features as inputs like any other state entry.
 
 use std::sync::Arc;
 
@@ -6,6 +14,7 @@ use cgps_core::Dynamics;
 use nalgebra::DVector;
 
 use crate::articulation::Articulation;
+use crate::demo::{Simbicon, SimbiconParams};
 use crate::error::{Result, SimError};
 use crate::push::PushSpec;
 use crate::robots::RobotModel;
@@ -22,7 +31,11 @@ pub struct RobotDynamics {
     terrain: Terrain,
     push: Option<PushSpec>,
     dt: f64,
+    gait: Option<Arc<Simbicon>>,
 }
+
+/// How many entries gait features append to the walker's state: stance leg, Strike weight, d.
+pub const GAIT_FEATURES: usize = 3;
 
 impl RobotDynamics {
     /// Builds the template world of `model` on `terrain` (ignored by robots without ground
@@ -37,7 +50,42 @@ impl RobotDynamics {
             return Err(crate::error::invalid("dt", format!("must be in (0, 0.1] s, got {dt}")));
         }
         let robot = Arc::new(Articulation::build(model, Some(&terrain), dt)?);
-        Ok(Self { robot, terrain, push, dt })
+        Ok(Self { robot, terrain, push, dt, gait: None })
+    }
+
+    /// The same dynamics with the state extended by the gait features (see the module
+    /// documentation), read with the demonstration controller's `params`. Walker only.
+    pub fn with_gait_features(mut self, params: SimbiconParams) -> Result<Self> {
+        let reader = Simbicon::new(params, self.robot.model.clone(), self.terrain.clone())?;
+        self.gait = Some(Arc::new(reader));
+        Ok(self)
+    }
+
+    /// Whether the state carries gait features.
+    pub fn has_gait_features(&self) -> bool {
+        self.gait.is_some()
+    }
+
+    /// The physical state dimension: 2 × dofs, without gait features.
+    pub fn physical_state_dim(&self) -> usize {
+        self.robot.model.state_dim()
+    }
+
+    /// The full state for the physical state `physical` (its first
+    /// [`Self::physical_state_dim`] entries; any others are ignored): the physical state, then
+    /// the gait features if this dynamics has them.
+    pub fn observe(&self, physical: &[f64]) -> DVector<f64> {
+        let n = self.physical_state_dim();
+        let x = DVector::from_column_slice(&physical[..n]);
+        match &self.gait {
+            None => x,
+            Some(reader) => {
+                let gait = reader.gait(&x);
+                let stance = if gait.stance == 0 { -1.0 } else { 1.0 };
+                let features = [stance, gait.strike, gait.d];
+                DVector::from_iterator(n + GAIT_FEATURES, x.iter().copied().chain(features))
+            }
+        }
     }
 
     /// The robot's kinematic description.
@@ -66,7 +114,7 @@ impl RobotDynamics {
     }
 
     fn check(&self, t: usize, x: &DVector<f64>, u: &DVector<f64>) -> Result<()> {
-        let (n, m) = (self.robot.model.state_dim(), self.robot.model.action_dim());
+        let (n, m) = (Dynamics::state_dim(self), self.robot.model.action_dim());
         if x.len() != n {
             return Err(SimError::DimensionMismatch {
                 what: "x".into(),
@@ -93,7 +141,18 @@ impl RobotDynamics {
     /// One step through this thread's cached scratch world (what [`Dynamics::step`] does).
     pub fn try_step(&self, t: usize, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>> {
         self.check(t, x, u)?;
-        self.robot.step(t, x.as_slice(), u.as_slice(), self.push_force(t), false)
+        let next = self.robot.step(t, self.physical(x), u.as_slice(), self.push_force(t), false)?;
+        Ok(self.extend(next))
+    }
+
+    /// The physical part of a full state.
+    fn physical<'a>(&self, x: &'a DVector<f64>) -> &'a [f64] {
+        &x.as_slice()[..self.physical_state_dim()]
+    }
+
+    /// A physical state read from the world, with the gait features appended if configured.
+    fn extend(&self, physical: DVector<f64>) -> DVector<f64> {
+        if self.gait.is_some() { self.observe(physical.as_slice()) } else { physical }
     }
 
     /// The same step in a brand-new world and pipeline, bypassing every cache: the reference
@@ -105,7 +164,8 @@ impl RobotDynamics {
         u: &DVector<f64>,
     ) -> Result<DVector<f64>> {
         self.check(t, x, u)?;
-        self.robot.step(t, x.as_slice(), u.as_slice(), self.push_force(t), true)
+        let next = self.robot.step(t, self.physical(x), u.as_slice(), self.push_force(t), true)?;
+        Ok(self.extend(next))
     }
 
     /// Rolls out `us` from `x0` in one continuously stepped world, as a plain rapier
@@ -119,14 +179,15 @@ impl RobotDynamics {
         for (t, u) in us.iter().enumerate() {
             self.check(t, x0, u)?;
         }
-        self.robot.rollout_persistent(x0.as_slice(), us, |t| self.push_force(t))
+        let xs = self.robot.rollout_persistent(self.physical(x0), us, |t| self.push_force(t))?;
+        Ok(xs.into_iter().map(|x| self.extend(x)).collect())
     }
 
     /// Writes `x` into a new world and reads it back without stepping.
     pub fn write_read(&self, x: &DVector<f64>) -> Result<DVector<f64>> {
         let u = DVector::zeros(self.robot.model.action_dim());
         self.check(0, x, &u)?;
-        self.robot.write_read(x.as_slice())
+        self.robot.write_read(self.physical(x)).map(|x| self.extend(x))
     }
 
     /// Rolls out `us` from `x0`: returns x_0..x_T (one more state than actions).
@@ -143,7 +204,7 @@ impl RobotDynamics {
 
 impl Dynamics for RobotDynamics {
     fn state_dim(&self) -> usize {
-        self.robot.model.state_dim()
+        self.physical_state_dim() + if self.gait.is_some() { GAIT_FEATURES } else { 0 }
     }
 
     fn action_dim(&self) -> usize {

@@ -20,7 +20,7 @@ use cgps_core::{Cost, CostDerivatives, Split, TrajectoryDistribution};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
-use crate::demo::demo_rollout;
+use crate::demo::{DemoPolicyParams, demo_rollout};
 use crate::error::{Result, invalid};
 use crate::spec::RobotSpec;
 use crate::task::Task;
@@ -45,6 +45,10 @@ pub struct InitParams {
     pub tracking_state_weight: f64,
     /// Walker: weight of ‖u_t − u_demo,t‖² in the tracking cost, 1/(N·m)². Default 1e-3.
     pub tracking_action_weight: f64,
+    /// Walker: fit the policy to the demonstration controller before the first iteration
+    /// (`crate::demo::demo_policy_data`). Default none: the first fit starts from random
+    /// weights.
+    pub demo_policy: Option<DemoPolicyParams>,
 }
 
 impl Default for InitParams {
@@ -56,6 +60,7 @@ impl Default for InitParams {
             wave_period: 1.0,
             tracking_state_weight: 1.0,
             tracking_action_weight: 1e-3,
+            demo_policy: None,
         }
     }
 }
@@ -79,6 +84,9 @@ impl InitParams {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(invalid(name, format!("must be finite and >= 0, got {v}")));
             }
+        }
+        if let Some(p) = &self.demo_policy {
+            p.validate()?;
         }
         Ok(())
     }

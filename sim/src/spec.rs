@@ -110,6 +110,12 @@ pub struct TaskSpec {
     /// How initial trajectory distributions are computed.
     #[serde(default)]
     pub init: InitParams,
+    /// Walker only: extend the state with the gait the demonstration controller reads from
+    /// it (stance leg, Strike weight, distance from the stance ankle to the centre of mass;
+    /// `RobotDynamics::with_gait_features`), so that the policy sees them as inputs, much as
+    /// the contact and kinematic features of the paper's prior walker work. Default false.
+    #[serde(default)]
+    pub gait_features: bool,
 }
 
 fn one_flat_condition() -> Vec<ConditionSpec> {
@@ -135,6 +141,7 @@ impl TaskSpec {
             success: SuccessParams::default(),
             demo: SimbiconParams::default(),
             init,
+            gait_features: false,
         }
     }
 
@@ -211,6 +218,14 @@ impl TaskSpec {
             return Err(invalid("horizon", format!("must be in 2..=100000, got {horizon}")));
         }
         self.cost().validate()?;
+        if matches!(self.robot, RobotSpec::Swimmer(_)) {
+            if self.gait_features {
+                return Err(invalid("gait_features", "only the walker has a gait"));
+            }
+            if self.init.demo_policy.is_some() {
+                return Err(invalid("init.demo_policy", "the swimmer has no demonstration"));
+            }
+        }
         if self.train.is_empty() {
             return Err(invalid("train", "needs at least one training condition"));
         }

@@ -9,7 +9,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::cost::TaskCost;
-use crate::dynamics::RobotDynamics;
+use crate::dynamics::{GAIT_FEATURES, RobotDynamics};
 use crate::error::{Result, SimError};
 use crate::robots::walker::joint;
 use crate::robots::{RobotModel, WalkerParams};
@@ -58,9 +58,15 @@ impl TaskSpec {
         };
         let build = |c: &ConditionSpec| -> Result<BuiltCondition> {
             let terrain = c.terrain.build();
-            let dynamics = RobotDynamics::new(model.clone(), terrain.clone(), c.push, self.dt())?;
-            let cost = TaskCost::new(self.cost(), model.state_dim(), model.action_dim(), terrain);
-            let initial = self.initial_state(c)?;
+            let mut dynamics =
+                RobotDynamics::new(model.clone(), terrain.clone(), c.push, self.dt())?;
+            if self.gait_features {
+                dynamics = dynamics.with_gait_features(self.demo.clone())?;
+            }
+            let n = cgps_core::Dynamics::state_dim(&dynamics);
+            let cost = TaskCost::new(self.cost(), model.state_dim(), model.action_dim(), terrain)
+                .with_state_dim(n);
+            let initial = self.initial_state(c, &dynamics)?;
             Ok(BuiltCondition { dynamics, cost, initial })
         };
         let train = self.train.iter().map(build).collect::<Result<Vec<_>>>()?;
@@ -77,7 +83,10 @@ impl TaskSpec {
         }
     }
 
-    fn initial_state(&self, c: &ConditionSpec) -> Result<InitialState> {
+    /// p(x_1) of condition `c`: the perturbed nominal state with a diagonal spread. With gait
+    /// features the mean's features are read from its physical part and get no spread (a
+    /// sample's features are the mean's until the first step recomputes them).
+    fn initial_state(&self, c: &ConditionSpec, dynamics: &RobotDynamics) -> Result<InitialState> {
         let mut mean = self.nominal_initial_state();
         let n = mean.len();
         let p = &c.initial;
@@ -87,8 +96,11 @@ impl TaskSpec {
             let z: f64 = StandardNormal.sample(&mut rng);
             mean[i] += std * z;
         }
-        let mut cov = DMatrix::from_diagonal_element(n, n, p.spread_std * p.spread_std);
-        cov[(0, 0)] = 0.0;
+        let mean = dynamics.observe(mean.as_slice());
+        let mut cov = DMatrix::zeros(mean.len(), mean.len());
+        for i in 1..n {
+            cov[(i, i)] = p.spread_std * p.spread_std;
+        }
         Ok(InitialState::new(mean, cov)?)
     }
 }
@@ -165,7 +177,7 @@ impl Task {
             RobotSpec::Swimmer(_) => 2,
             RobotSpec::Walker(_) => 1,
         };
-        (first..self.model.state_dim()).collect()
+        (first..Problem::state_dim(self)).collect()
     }
 
     /// Whether a rollout `xs` (T states, with actions `us`) of condition `i` of `split`
@@ -182,7 +194,7 @@ impl Task {
         us: &[DVector<f64>],
     ) -> Result<SuccessReport> {
         let cond = self.get(split, i)?;
-        let (n, m) = (self.model.state_dim(), self.model.action_dim());
+        let (n, m) = (Problem::state_dim(self), self.model.action_dim());
         if xs.len() < 2 {
             return Err(SimError::DimensionMismatch {
                 what: "xs (number of states)".into(),
@@ -242,8 +254,10 @@ impl Task {
 }
 
 impl Problem for Task {
+    /// The state dimension of the dynamics: 2 × dofs, plus the gait features if the spec asks
+    /// for them.
     fn state_dim(&self) -> usize {
-        self.model.state_dim()
+        self.model.state_dim() + if self.spec.gait_features { GAIT_FEATURES } else { 0 }
     }
 
     fn action_dim(&self) -> usize {

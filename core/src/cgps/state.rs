@@ -1,5 +1,7 @@
 //! `Cgps`: Algorithm 1 as a state machine that an in-process driver or a coordinator drives.
 
+mod pretrain;
+
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};

@@ -115,10 +115,12 @@ fn check_rollouts(model: &RobotModel, rollouts: &[&[DVector<f64>]]) -> Result<()
     if rollouts.is_empty() || rollouts.iter().any(|r| r.is_empty()) {
         return Err(invalid("rollouts", "need at least one non-empty rollout"));
     }
+    // A state may carry entries past the physical state (the walker's gait features); only
+    // the physical part is drawn.
     let n = model.state_dim();
     for (k, r) in rollouts.iter().enumerate() {
         for (t, x) in r.iter().enumerate() {
-            if x.len() != n {
+            if x.len() < n {
                 return Err(SimError::DimensionMismatch {
                     what: format!("rollouts[{k}][{t}]"),
                     expected: n,

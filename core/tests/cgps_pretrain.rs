@@ -1,0 +1,96 @@
+//! `Cgps::pretrain_policy`: fitting the policy before the first iteration (the walker's
+//! demonstration fit). The fitted policy is what iteration 0's jobs carry, and the fit is
+//! refused once the run has started, leaving it unchanged.
+
+#[path = "common/point_mass.rs"]
+mod point_mass;
+
+use cgps_core::PolicyLinearization;
+use cgps_core::cgps::{Cgps, CgpsConfig, run_iteration};
+use cgps_core::error::CoreError;
+use cgps_core::fit::{FitData, FitGroup, FitParams};
+use nalgebra::{DMatrix, DVector};
+use point_mass::{PointMassTask, initial_trajectories};
+
+/// A known linear controller u = −K x on a grid of states: the data to pretrain on.
+fn controller_data() -> (FitData, DMatrix<f64>) {
+    let gain = DMatrix::from_row_slice(2, 4, &[1.5, 0.0, 0.8, 0.0, 0.0, 1.5, 0.0, 0.8]);
+    let mut states = Vec::new();
+    for a in [-1.0, -0.5, 0.0, 0.5, 1.0] {
+        for b in [-1.0, 0.0, 1.0] {
+            for c in [-0.5, 0.5] {
+                states.push(DVector::from_vec(vec![a, b, c, -c * b]));
+            }
+        }
+    }
+    let xs = DMatrix::from_fn(states.len(), 4, |r, c| states[r][c]);
+    let ys = DMatrix::from_fn(states.len(), 2, |r, c| -(&gain * &states[r])[c]);
+    let groups = vec![FitGroup { lambda: 1.0, a_inv: DMatrix::identity(2, 2) }];
+    (FitData::new(xs, ys, vec![0; states.len()], groups).unwrap(), gain)
+}
+
+fn fresh() -> Cgps {
+    let task = PointMassTask::new();
+    let mut config =
+        CgpsConfig { seed: 3, iterations: 3, samples_per_condition: 4, ..CgpsConfig::default() };
+    config.policy.hidden = vec![12];
+    let q0 = initial_trajectories(&task, &config);
+    Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).unwrap()
+}
+
+fn params() -> FitParams {
+    FitParams { max_iterations: 500, ..FitParams::default() }
+}
+
+#[test]
+fn the_pretrained_policy_fits_the_data_and_goes_into_iteration_zero() {
+    let mut cgps = fresh();
+    assert!(cgps.policy().is_none());
+    assert!(cgps.jobs().unwrap().iter().all(|j| j.policy.is_none()));
+
+    let mut cgps = fresh();
+    let (data, gain) = controller_data();
+    let report = cgps.pretrain_policy(&data, &params()).unwrap();
+    assert!(report.loss_after < 0.01 * report.loss_before, "{report:?}");
+    let policy = cgps.policy().expect("fitted").clone();
+    for x in [
+        DVector::from_vec(vec![0.3, -0.2, 0.1, 0.05]),
+        DVector::from_vec(vec![-0.6, 0.4, -0.2, 0.0]),
+    ] {
+        let want = -(&gain * &x);
+        let got = policy.mean(&x);
+        assert!((&got - &want).norm() < 0.05 * want.norm().max(0.1), "{got} vs {want}");
+    }
+    let jobs = cgps.jobs().unwrap();
+    for job in &jobs {
+        assert_eq!(job.policy.as_ref().map(|p| p.params()), Some(policy.params()));
+    }
+
+    // The same data and seed give the same weights, bit for bit.
+    let mut again = fresh();
+    again.pretrain_policy(&data, &params()).unwrap();
+    assert_eq!(again.policy().unwrap().params(), policy.params());
+}
+
+#[test]
+fn pretraining_is_refused_once_the_run_has_started() {
+    let (data, _) = controller_data();
+    let mut cgps = fresh();
+    cgps.jobs().unwrap();
+    let err = cgps.pretrain_policy(&data, &params()).unwrap_err();
+    assert!(matches!(err, CoreError::OutOfOrder { .. }), "{err}");
+    assert!(cgps.policy().is_none());
+
+    let task = PointMassTask::new();
+    let mut cgps = fresh();
+    run_iteration(&mut cgps, &task).unwrap();
+    let before = cgps.policy().unwrap().params();
+    assert!(cgps.pretrain_policy(&data, &params()).is_err());
+    assert_eq!(cgps.policy().unwrap().params(), before);
+    assert_eq!(cgps.iteration(), 1);
+
+    // Twice before the start is refused too: the second fit would silently replace the first.
+    let mut cgps = fresh();
+    cgps.pretrain_policy(&data, &params()).unwrap();
+    assert!(cgps.pretrain_policy(&data, &params()).is_err());
+}

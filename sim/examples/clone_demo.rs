@@ -1,0 +1,232 @@
+//! How well can a small network reproduce the walking demonstration in closed loop?
+//!
+//! DAGGER against the SIMBICON controller itself, which is a function of the state: start
+//! from the demonstration's rollouts on the training conditions, fit the policy to the
+//! controller's actions, roll the deterministic policy out, label the states it visits with
+//! the controller's actions, refit, and repeat. Prints, per round, each condition's verdict
+//! and mean forward velocity, and the rms torque left unexplained on the demonstration.
+//!
+//! `HIDDEN=10 ROUNDS=10 FEATURES=3 cargo run --release -p cgps-sim --example clone_demo [config.toml]`
+//!
+//! - `FEATURES`: what the policy sees besides the state (root x left out): 0 nothing; 1 forward
+//!   kinematics (ankles and centre of mass relative to the root, foot clearances, centre-of-mass
+//!   velocity); 2 those and the gait; 3 the gait alone (stance leg, Strike weight, d: what
+//!   `[task] gait_features` adds); 4 the stance frame (the stance leg's joints first, torques
+//!   likewise) with the Strike weight and d.
+//! - `NOISE`, `NOISY_ROLLOUTS`: add that many rollouts per condition with N(0, NOISE²) torque
+//!   noise to the first round's set (what `[task.init.demo_policy]` fits to).
+//! - `HIDDEN`, `ROUNDS`, `FIT_ITERS`: hidden units, DAGGER rounds, L-BFGS iterations per fit.
+use cgps_core::fit::{FitData, FitGroup, FitParams, fit_policy};
+use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
+use cgps_core::rng::{StreamPurpose, stream};
+use cgps_core::{PolicyLinearization, Split};
+use cgps_sim::*;
+use nalgebra::{DMatrix, DVector};
+
+fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+}
+
+fn main() {
+    let path = std::env::args().nth(1).unwrap_or("configs/walker-10.toml".into());
+    let text = std::fs::read_to_string(&path).expect("read config");
+    let table: toml::Table = toml::from_str(&text).expect("parse config");
+    let spec: TaskSpec = table["task"].clone().try_into().expect("task spec");
+    let task = spec.build().expect("build task");
+    let horizon = spec.horizon.unwrap_or(300);
+    let hidden: usize = env("HIDDEN", 10);
+    let rounds: usize = env("ROUNDS", 10);
+    let mode: usize = env("FEATURES", 0);
+    let iters: u64 = env("FIT_ITERS", 300);
+    let m = task.model().action_dim();
+    let conditions = spec.train.len();
+
+    let mut states: Vec<DVector<f64>> = vec![];
+    let mut labels: Vec<DVector<f64>> = vec![];
+    let mut demo_pairs = vec![];
+    let oracle = |i: usize| -> demo::Simbicon {
+        let dynamics = task.dynamics(Split::Train, i).unwrap();
+        demo::Simbicon::new(spec.demo.clone(), task.model().clone(), dynamics.terrain().clone())
+            .unwrap()
+    };
+    for i in 0..conditions {
+        let r = demo::demo_rollout(&task, Split::Train, i, horizon).unwrap();
+        let g = oracle(i);
+        let terrain = task.dynamics(Split::Train, i).unwrap().terrain().clone();
+        for (x, u) in r.x.iter().zip(&r.u) {
+            let flip = mode == 4 && g.gait(x).stance == 1;
+            let x = &augment(x, mode, task.model(), &g, &terrain);
+            let u = &mirror(u.clone(), flip);
+            states.push(x.clone());
+            labels.push(u.clone());
+            demo_pairs.push((x.clone(), u.clone()));
+        }
+    }
+    // NOISE > 0: also NOISY_ROLLOUTS rollouts per condition of the demonstration with
+    // N(0, NOISE²) torque noise added, labelled with the controller's noise-free action.
+    let noise: f64 = env("NOISE", 0.0);
+    let noisy: usize = env("NOISY_ROLLOUTS", 10);
+    if noise > 0.0 {
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for i in 0..conditions {
+            let dynamics = task.dynamics(Split::Train, i).unwrap();
+            let terrain = dynamics.terrain().clone();
+            for _ in 0..noisy {
+                let mut g = oracle(i);
+                let mut x = task.initial(Split::Train, i).unwrap().mean().clone();
+                for t in 0..horizon {
+                    let flip = mode == 4 && g.gait(&x).stance == 1;
+                    let label = g.action(&x);
+                    let z = DVector::from_fn(m, |_, _| {
+                        let z: f64 = rand_distr::StandardNormal.sample(&mut r);
+                        noise * z
+                    });
+                    states.push(augment(&x, mode, task.model(), &g, &terrain));
+                    labels.push(mirror(label.clone(), flip));
+                    if t + 1 < horizon {
+                        match dynamics.try_step(t, &x, &(label + z)) {
+                            Ok(next) => x = next,
+                            Err(_) => break,
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let aug_n = states[0].len();
+    let config = PolicyConfig { hidden: vec![hidden], ..PolicyConfig::default() };
+    let mut rng = stream(1, 0, 0, StreamPurpose::PolicyInit);
+    let mut policy =
+        GaussianMlpPolicy::new(&config, aug_n, m, (1..aug_n).collect(), &mut rng).unwrap();
+    let limits = DVector::from_vec(vec![150.0, 150.0, 60.0, 150.0, 150.0, 60.0]);
+    let a_inv = DMatrix::from_diagonal(&limits.map(|l| 1.0 / (l * l)));
+    let params = FitParams { max_iterations: iters, ..FitParams::default() };
+    for round in 0..rounds {
+        let count = states.len();
+        let xs = DMatrix::from_fn(count, aug_n, |r, c| states[r][c]);
+        let ys = DMatrix::from_fn(count, m, |r, c| labels[r][c]);
+        let data = FitData::new(
+            xs,
+            ys,
+            vec![0; count],
+            vec![FitGroup { lambda: 1.0, a_inv: a_inv.clone() }],
+        )
+        .unwrap();
+        let report = fit_policy(&mut policy, &data, &params).unwrap();
+        let (mut err, mut norm) = (0.0, 0.0);
+        for (x, u) in &demo_pairs {
+            err += (policy.mean(x) - u).norm_squared();
+            norm += u.norm_squared();
+        }
+        let mut line = format!(
+            "round {round}: {count} samples, loss {:.4}, unexplained {:.1}% |",
+            report.loss_after,
+            100.0 * (err / norm).sqrt()
+        );
+        for i in 0..conditions {
+            let dynamics = task.dynamics(Split::Train, i).unwrap();
+            let mut g = oracle(i);
+            let terrain = dynamics.terrain().clone();
+            let mut x = task.initial(Split::Train, i).unwrap().mean().clone();
+            let (mut xs, mut us) = (vec![], vec![]);
+            for t in 0..horizon {
+                let flip = mode == 4 && g.gait(&x).stance == 1;
+                let xa = augment(&x, mode, task.model(), &g, &terrain);
+                let u = mirror(policy.mean(&xa), flip);
+                let label = mirror(g.action(&x), flip);
+                let upright = x[1] - dynamics.terrain().height(x[0]) > 0.8 && x[2].abs() < 0.8;
+                if upright {
+                    states.push(xa);
+                    labels.push(label);
+                }
+                xs.push(x.clone());
+                us.push(u.clone());
+                if t + 1 < horizon {
+                    match dynamics.try_step(t, &x, &u) {
+                        Ok(next) => x = next,
+                        Err(_) => break,
+                    }
+                }
+            }
+            let verdict = match task.success(Split::Train, i, &xs, &us) {
+                Ok(r) => format!(
+                    " {}{:.2}m/s",
+                    if r.fell { "fell " } else { "" },
+                    r.mean_forward_velocity
+                ),
+                Err(e) => format!(" error {e}"),
+            };
+            line.push_str(&verdict);
+        }
+        println!("{line}");
+    }
+}
+
+/// The torques with the legs swapped if `flip`.
+fn mirror(mut u: DVector<f64>, flip: bool) -> DVector<f64> {
+    if flip {
+        for k in 0..3 {
+            u.swap_rows(k, k + 3);
+        }
+    }
+    u
+}
+
+/// The state with `mode`'s features appended: 0 none; 1 forward kinematics (each ankle and
+/// the centre of mass relative to the root, each foot's clearance above the ground, the
+/// centre of mass's velocity); 2 those and the demonstration's gait (stance leg ±1, Strike
+/// weight, distance d).
+fn augment(
+    x: &DVector<f64>,
+    mode: usize,
+    model: &RobotModel,
+    g: &demo::Simbicon,
+    terrain: &Terrain,
+) -> DVector<f64> {
+    if mode == 0 {
+        return x.clone();
+    }
+    let s = x.as_slice();
+    let poses = model.link_poses(&s[..9]);
+    let root = poses[0].position;
+    let mut f = s.to_vec();
+    if mode == 4 {
+        // Stance frame: the stance leg's joints first, then the swing leg's.
+        let gait = g.gait(x);
+        if gait.stance == 1 {
+            for base in [3, 12] {
+                for k in 0..3 {
+                    f.swap(base + k, base + 3 + k);
+                }
+            }
+        }
+        f.extend([gait.strike, gait.d]);
+        return DVector::from_vec(f);
+    }
+    if mode == 3 {
+        let gait = g.gait(x);
+        f.extend([if gait.stance == 0 { -1.0 } else { 1.0 }, gait.strike, gait.d]);
+        return DVector::from_vec(f);
+    }
+    for leg in 0..2 {
+        let shin = 2 + 3 * leg;
+        let ankle = poses[shin].point([0.0, -model.links[shin].length / 2.0]);
+        f.push(ankle.x - root.x);
+        f.push(ankle.y - root.y);
+        let foot = 3 + 3 * leg;
+        let (a, b) = model.link_segment(foot, &poses[foot]);
+        f.push(
+            (a.y - terrain.height(a.x)).min(b.y - terrain.height(b.x)) - model.links[foot].radius,
+        );
+    }
+    let com = model.center_of_mass(&s[..9]);
+    let v = model.center_of_mass_velocity(s);
+    f.extend([com.x - root.x, com.y - root.y, v.x, v.y]);
+    if mode >= 2 {
+        let gait = g.gait(x);
+        f.extend([if gait.stance == 0 { -1.0 } else { 1.0 }, gait.strike, gait.d]);
+    }
+    DVector::from_vec(f)
+}

@@ -1,0 +1,120 @@
+//! A training set for fitting the policy to the demonstration before the first iteration
+//! (`[task.init.demo_policy]`): the controller's own actions on its noisy rollouts.
+//!
+//! A controller rolled out without noise visits one state per time step, and a policy fitted
+//! there drifts off the gait in closed loop. With torque noise the rollouts spread around the
+//! gait, and every visited state is labelled with the controller's noise-free action
+//! u = g(x), so the fit sees how the controller corrects a deviation.
+
+use cgps_core::Split;
+use cgps_core::fit::{FitData, FitGroup};
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::Simbicon;
+use crate::error::{Result, SimError, invalid};
+use crate::task::Task;
+
+/// Settings of the demonstration fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DemoPolicyParams {
+    /// Standard deviation of the torque noise added to every joint during the rollouts, N·m.
+    /// Default 30: with 10 N·m the rollouts stay so close to the gait that a 10-unit policy
+    /// fitted to them still falls on two of four starts; with 30 it walks on all four.
+    pub noise_std: f64,
+    /// Noisy rollouts per training condition (each as long as the horizon). Default 10.
+    pub rollouts: usize,
+    /// Seed of the noise. Default 0.
+    pub seed: u64,
+    /// L-BFGS iterations of the fit. Default 300.
+    pub fit_iterations: u64,
+}
+
+impl Default for DemoPolicyParams {
+    fn default() -> Self {
+        Self { noise_std: 30.0, rollouts: 10, seed: 0, fit_iterations: 300 }
+    }
+}
+
+impl DemoPolicyParams {
+    /// Checks: noise finite and ≥ 0, at least one rollout and one fit iteration.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(invalid(
+                "init.demo_policy.noise_std",
+                format!("must be finite and >= 0, got {}", self.noise_std),
+            ));
+        }
+        if self.rollouts == 0 {
+            return Err(invalid("init.demo_policy.rollouts", "must be at least 1"));
+        }
+        if self.fit_iterations == 0 {
+            return Err(invalid("init.demo_policy.fit_iterations", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// The training set: on every training condition, `params.rollouts` rollouts of the
+/// demonstration controller from the mean of p(x_1) with N(0, noise_std²) added to every
+/// torque; each state the robot visits while still upright (the success test's height and
+/// angle bounds) is labelled with the controller's noise-free action. One weight group,
+/// λ = 1 and A⁻¹ = diag(1/τ_max²), so that every joint counts in units of its torque limit.
+pub fn demo_policy_data(task: &Task, params: &DemoPolicyParams) -> Result<FitData> {
+    params.validate()?;
+    let model = task.model();
+    let horizon = task.spec().horizon();
+    let bounds = &task.spec().success;
+    let (mut states, mut labels) = (Vec::new(), Vec::new());
+    for i in 0..task.spec().train.len() {
+        let dynamics = task.dynamics(Split::Train, i)?;
+        let cost = task.cost(Split::Train, i)?;
+        let x0 = task.initial(Split::Train, i)?.mean().clone();
+        for r in 0..params.rollouts {
+            let stream = params.seed ^ ((i as u64) << 32 | r as u64).wrapping_mul(0x9E37_79B9);
+            let mut rng = ChaCha12Rng::seed_from_u64(stream);
+            let mut controller =
+                Simbicon::new(task.spec().demo.clone(), model.clone(), dynamics.terrain().clone())?;
+            let mut x = x0.clone();
+            for t in 0..horizon {
+                let upright = cost.height_above_ground(&x) >= bounds.min_height
+                    && x[2].abs() <= bounds.max_torso_angle;
+                if !upright {
+                    break;
+                }
+                let u = controller.action(&x);
+                let noisy = DVector::from_fn(u.len(), |j, _| {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    u[j] + params.noise_std * z
+                });
+                states.push(x.clone());
+                labels.push(u);
+                if t + 1 < horizon {
+                    x = dynamics.try_step(t, &x, &noisy)?;
+                }
+            }
+        }
+    }
+    let (n, m) = (x0_dim(&states)?, model.action_dim());
+    let xs = DMatrix::from_fn(states.len(), n, |r, c| states[r][c]);
+    let ys = DMatrix::from_fn(labels.len(), m, |r, c| labels[r][c]);
+    let a_inv = DMatrix::from_fn(m, m, |r, c| {
+        if r == c {
+            1.0 / (model.joints[r].torque_limit * model.joints[r].torque_limit)
+        } else {
+            0.0
+        }
+    });
+    Ok(FitData::new(xs, ys, vec![0; labels.len()], vec![FitGroup { lambda: 1.0, a_inv }])?)
+}
+
+fn x0_dim(states: &[DVector<f64>]) -> Result<usize> {
+    states.first().map(DVector::len).ok_or_else(|| SimError::InvalidParameter {
+        name: "init.demo_policy".into(),
+        reason: "no condition starts upright, so there is nothing to fit".into(),
+    })
+}
