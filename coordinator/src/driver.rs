@@ -116,6 +116,9 @@ async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, Coordi
                 seconds = report.seconds,
                 "policy fitted to the demonstration"
             );
+            if p.follow_policy {
+                cgps.follow_policy(&*task)?;
+            }
         }
         Ok(cgps)
     })

@@ -94,3 +94,27 @@ fn pretraining_is_refused_once_the_run_has_started() {
     cgps.pretrain_policy(&data, &params()).unwrap();
     assert!(cgps.pretrain_policy(&data, &params()).is_err());
 }
+
+#[test]
+fn the_trajectories_can_start_from_the_pretrained_policy() {
+    let task = PointMassTask::new();
+    let (data, _) = controller_data();
+    let mut cgps = fresh();
+    // Not before a policy has been fitted.
+    assert!(matches!(cgps.follow_policy(&task), Err(CoreError::OutOfOrder { .. })));
+    cgps.pretrain_policy(&data, &params()).unwrap();
+    let tracked = cgps.trajectories().to_vec();
+    cgps.follow_policy(&task).unwrap();
+    let policy = cgps.policy().unwrap().clone();
+    for (i, (q, old)) in cgps.trajectories().iter().zip(&tracked).enumerate() {
+        assert_eq!(q.x_hat()[0], old.x_hat()[0], "condition {i} starts where it did");
+        assert_ne!(q.u_hat(), old.u_hat(), "condition {i} still follows the old controller");
+        for t in [0, 10, q.horizon() - 1] {
+            assert_eq!(q.u_hat()[t], policy.mean(&q.x_hat()[t]), "condition {i}, t = {t}");
+            assert_eq!(q.big_k()[t], policy.mean_jacobian(&q.x_hat()[t]));
+        }
+    }
+    // The first iteration runs from there.
+    run_iteration(&mut cgps, &task).unwrap();
+    assert!(cgps.follow_policy(&task).is_err());
+}

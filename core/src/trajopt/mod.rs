@@ -4,6 +4,7 @@
 //! |---|---|
 //! | [`params`] | [`TrajOptParams`] and the Laplace / Monte-Carlo choice |
 //! | [`iteration`] | [`optimize_iteration`] (one Algorithm 2 iteration) and [`max_entropy_distribution`] |
+//! | [`from_policy`] | [`policy_distribution`]: the q(τ) of a policy's own linearization along its rollout |
 //! | [`backward`] | the mean backward pass, Eq. 3–5, in perturbation coordinates |
 //! | [`line_search`] | the line search on the Lagrangian with real-dynamics rollouts |
 //! | [`covariance`] | the covariance pass: S_t forward, K_t (Eq. 7) and A_t (Eq. 8) backward |
@@ -16,6 +17,7 @@ pub mod backward;
 pub mod covariance;
 pub mod dense;
 pub mod eq8;
+pub mod from_policy;
 pub mod iteration;
 mod jacobi;
 pub mod lagrangian;
@@ -23,6 +25,7 @@ pub mod line_search;
 pub mod params;
 pub mod policy_terms;
 
+pub use from_policy::policy_distribution;
 pub use iteration::{TrajOptReport, TrajOptTimings, max_entropy_distribution, optimize_iteration};
 pub use lagrangian::{CovarianceGradients, LagrangianParts, gradients, lagrangian};
 pub use params::{PolicyTermsMode, TrajOptParams};

@@ -32,11 +32,15 @@ pub struct DemoPolicyParams {
     pub seed: u64,
     /// L-BFGS iterations of the fit. Default 300.
     pub fit_iterations: u64,
+    /// Replace the tracked initial q_i by distributions that follow the fitted policy (its
+    /// own linearization along its rollout, `cgps_core::trajopt::policy_distribution`), so
+    /// that q and π agree from the start. Default false: the q_i track the demonstration.
+    pub follow_policy: bool,
 }
 
 impl Default for DemoPolicyParams {
     fn default() -> Self {
-        Self { noise_std: 30.0, rollouts: 10, seed: 0, fit_iterations: 300 }
+        Self { noise_std: 30.0, rollouts: 10, seed: 0, fit_iterations: 300, follow_policy: false }
     }
 }
 
