@@ -110,10 +110,12 @@ async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, Coordi
             let data = cgps_sim::demo::demo_policy_data(&task, p).map_err(task_error)?;
             let params = FitParams { max_iterations: p.fit_iterations, ..fit };
             let report = cgps.pretrain_policy(&data, &params)?;
+            let evaluation = cgps.evaluate(&*task)?;
             tracing::info!(
                 samples = data.len(),
                 loss = report.loss_after,
                 seconds = report.seconds,
+                cost_train = ?evaluation.train_cost,
                 "policy fitted to the demonstration"
             );
             if p.follow_policy {

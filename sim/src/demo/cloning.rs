@@ -67,7 +67,7 @@ impl DemoPolicyParams {
 /// demonstration controller from the mean of p(x_1) with N(0, noise_std²) added to every
 /// torque; each state the robot visits while still upright (the success test's height and
 /// angle bounds) is labelled with the controller's noise-free action. One weight group,
-/// λ = 1 and A⁻¹ = diag(1/τ_max²), so that every joint counts in units of its torque limit.
+/// λ = 1 and A = noise_std²·I, the covariance of the noisy demonstrator's actions.
 pub fn demo_policy_data(task: &Task, params: &DemoPolicyParams) -> Result<FitData> {
     params.validate()?;
     let model = task.model();
@@ -106,13 +106,10 @@ pub fn demo_policy_data(task: &Task, params: &DemoPolicyParams) -> Result<FitDat
     let (n, m) = (x0_dim(&states)?, model.action_dim());
     let xs = DMatrix::from_fn(states.len(), n, |r, c| states[r][c]);
     let ys = DMatrix::from_fn(labels.len(), m, |r, c| labels[r][c]);
-    let a_inv = DMatrix::from_fn(m, m, |r, c| {
-        if r == c {
-            1.0 / (model.joints[r].torque_limit * model.joints[r].torque_limit)
-        } else {
-            0.0
-        }
-    });
+    // The demonstrator of these samples acts u ~ N(g(x), σ²I): its action covariance is the
+    // group's A, so the closed-form Σπ after the fit is σ²I too (1 N·m² without noise).
+    let variance = if params.noise_std > 0.0 { params.noise_std * params.noise_std } else { 1.0 };
+    let a_inv = DMatrix::identity(m, m) / variance;
     Ok(FitData::new(xs, ys, vec![0; labels.len()], vec![FitGroup { lambda: 1.0, a_inv }])?)
 }
 
