@@ -65,6 +65,7 @@ fn bad_settings_are_refused_by_name() {
     for (p, name) in [
         (DemoPolicyParams { noise_std: -1.0, ..Default::default() }, "noise_std"),
         (DemoPolicyParams { noise_std: f64::NAN, ..Default::default() }, "noise_std"),
+        (DemoPolicyParams { policy_std: 0.0, ..Default::default() }, "policy_std"),
         (DemoPolicyParams { rollouts: 0, ..Default::default() }, "rollouts"),
         (DemoPolicyParams { fit_iterations: 0, ..Default::default() }, "fit_iterations"),
     ] {
@@ -88,6 +89,12 @@ fn conditions_walked(task: &Task, noise_std: f64) -> usize {
     let mut policy = GaussianMlpPolicy::new(&config, n, m, task.policy_inputs(), &mut rng).unwrap();
     let fit = FitParams { max_iterations: params.fit_iterations, ..FitParams::default() };
     fit_policy(&mut policy, &data, &fit).unwrap();
+    // Σπ is the group's A = policy_std²·I.
+    let expected = params.policy_std * params.policy_std;
+    assert!(
+        (policy.covariance() - nalgebra::DMatrix::identity(m, m) * expected).norm()
+            < 1e-9 * expected
+    );
     (0..4)
         .filter(|&i| {
             let dynamics = task.dynamics(Split::Train, i).unwrap();

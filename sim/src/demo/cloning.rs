@@ -32,6 +32,14 @@ pub struct DemoPolicyParams {
     pub seed: u64,
     /// L-BFGS iterations of the fit. Default 300.
     pub fit_iterations: u64,
+    /// The standard deviation σπ of the fitted policy's actions, N·m: the fit's single group
+    /// has A = σπ²·I, so the closed-form Σπ after the fit is σπ²·I. Default 30, the
+    /// rollouts' noise. A q_i that follows the policy (`follow_policy`) draws its samples with
+    /// this noise. On the walker the policy's KL from such a q_i, at q_i's own samples, is
+    /// 209 nats per step with σπ = 30 and 14,916 with σπ = 3 (condition 0 of
+    /// `configs/walker-10.toml` with gait features): the time-indexed linear controller
+    /// drifts off the gait in rollouts, where the policy acts differently.
+    pub policy_std: f64,
     /// Replace the tracked initial q_i by distributions that follow the fitted policy (its
     /// own linearization along its rollout, `cgps_core::trajopt::policy_distribution`), so
     /// that q and π agree from the start. Default false: the q_i track the demonstration.
@@ -40,7 +48,14 @@ pub struct DemoPolicyParams {
 
 impl Default for DemoPolicyParams {
     fn default() -> Self {
-        Self { noise_std: 30.0, rollouts: 10, seed: 0, fit_iterations: 300, follow_policy: false }
+        Self {
+            noise_std: 30.0,
+            policy_std: 30.0,
+            rollouts: 10,
+            seed: 0,
+            fit_iterations: 300,
+            follow_policy: false,
+        }
     }
 }
 
@@ -51,6 +66,12 @@ impl DemoPolicyParams {
             return Err(invalid(
                 "init.demo_policy.noise_std",
                 format!("must be finite and >= 0, got {}", self.noise_std),
+            ));
+        }
+        if !(self.policy_std.is_finite() && self.policy_std > 0.0) {
+            return Err(invalid(
+                "init.demo_policy.policy_std",
+                format!("must be finite and > 0, got {}", self.policy_std),
             ));
         }
         if self.rollouts == 0 {
@@ -67,7 +88,7 @@ impl DemoPolicyParams {
 /// demonstration controller from the mean of p(x_1) with N(0, noise_std²) added to every
 /// torque; each state the robot visits while still upright (the success test's height and
 /// angle bounds) is labelled with the controller's noise-free action. One weight group,
-/// λ = 1 and A = noise_std²·I, the covariance of the noisy demonstrator's actions.
+/// λ = 1 and A = policy_std²·I.
 pub fn demo_policy_data(task: &Task, params: &DemoPolicyParams) -> Result<FitData> {
     params.validate()?;
     let model = task.model();
@@ -106,10 +127,7 @@ pub fn demo_policy_data(task: &Task, params: &DemoPolicyParams) -> Result<FitDat
     let (n, m) = (x0_dim(&states)?, model.action_dim());
     let xs = DMatrix::from_fn(states.len(), n, |r, c| states[r][c]);
     let ys = DMatrix::from_fn(labels.len(), m, |r, c| labels[r][c]);
-    // The demonstrator of these samples acts u ~ N(g(x), σ²I): its action covariance is the
-    // group's A, so the closed-form Σπ after the fit is σ²I too (1 N·m² without noise).
-    let variance = if params.noise_std > 0.0 { params.noise_std * params.noise_std } else { 1.0 };
-    let a_inv = DMatrix::identity(m, m) / variance;
+    let a_inv = DMatrix::identity(m, m) / (params.policy_std * params.policy_std);
     Ok(FitData::new(xs, ys, vec![0; labels.len()], vec![FitGroup { lambda: 1.0, a_inv }])?)
 }
 
