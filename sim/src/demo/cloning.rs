@@ -24,7 +24,8 @@ use crate::task::Task;
 pub struct DemoPolicyParams {
     /// Standard deviation of the torque noise added to every joint during the rollouts, N·m.
     /// Default 30: with 10 N·m the rollouts stay so close to the gait that a 10-unit policy
-    /// fitted to them still falls on two of four starts; with 30 it walks on all four.
+    /// (with the gait features) fitted to them still falls on the four starts of
+    /// `configs/walker-10.toml`; with 30 it walks on all four.
     pub noise_std: f64,
     /// Noisy rollouts per training condition (each as long as the horizon). Default 10.
     pub rollouts: usize,
@@ -37,8 +38,8 @@ pub struct DemoPolicyParams {
     /// rollouts' noise. A q_i that follows the policy (`follow_policy`) draws its samples with
     /// this noise. On the walker the policy's KL from such a q_i, at q_i's own samples, is
     /// 209 nats per step with σπ = 30 and 14,916 with σπ = 3 (condition 0 of
-    /// `configs/walker-10.toml` with gait features): the time-indexed linear controller
-    /// drifts off the gait in rollouts, where the policy acts differently.
+    /// `configs/walker-10.toml` with gait features): over the samples' spread the policy is
+    /// far from its own linearization.
     pub policy_std: f64,
     /// Replace the tracked initial q_i by distributions that follow the fitted policy (its
     /// own linearization along its rollout, `cgps_core::trajopt::policy_distribution`), so
