@@ -207,7 +207,7 @@ fn augment(
     }
     if mode == 3 {
         let gait = g.gait(x);
-        f.extend([if gait.stance == 0 { -1.0 } else { 1.0 }, gait.strike, gait.d]);
+        f.extend(gait.features());
         return DVector::from_vec(f);
     }
     for leg in 0..2 {
@@ -226,7 +226,7 @@ fn augment(
     f.extend([com.x - root.x, com.y - root.y, v.x, v.y]);
     if mode >= 2 {
         let gait = g.gait(x);
-        f.extend([if gait.stance == 0 { -1.0 } else { 1.0 }, gait.strike, gait.d]);
+        f.extend(gait.features());
     }
     DVector::from_vec(f)
 }

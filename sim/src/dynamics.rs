@@ -61,11 +61,6 @@ impl RobotDynamics {
         Ok(self)
     }
 
-    /// Whether the state carries gait features.
-    pub fn has_gait_features(&self) -> bool {
-        self.gait.is_some()
-    }
-
     /// The physical state dimension: 2 × dofs, without gait features.
     pub fn physical_state_dim(&self) -> usize {
         self.robot.model.state_dim()
@@ -80,9 +75,7 @@ impl RobotDynamics {
         match &self.gait {
             None => x,
             Some(reader) => {
-                let gait = reader.gait(&x);
-                let stance = if gait.stance == 0 { -1.0 } else { 1.0 };
-                let features = [stance, gait.strike, gait.d];
+                let features = reader.gait(&x).features();
                 DVector::from_iterator(n + GAIT_FEATURES, x.iter().copied().chain(features))
             }
         }

@@ -9,7 +9,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::cost::TaskCost;
-use crate::dynamics::{GAIT_FEATURES, RobotDynamics};
+use crate::dynamics::RobotDynamics;
 use crate::error::{Result, SimError};
 use crate::robots::walker::joint;
 use crate::robots::{RobotModel, WalkerParams};
@@ -254,10 +254,11 @@ impl Task {
 }
 
 impl Problem for Task {
-    /// The state dimension of the dynamics: 2 × dofs, plus the gait features if the spec asks
-    /// for them.
+    /// The state dimension of the dynamics (every condition's is the same; a spec has at
+    /// least one training condition): 2 × dofs, plus the gait features if the spec asks for
+    /// them.
     fn state_dim(&self) -> usize {
-        self.model.state_dim() + if self.spec.gait_features { GAIT_FEATURES } else { 0 }
+        cgps_core::Dynamics::state_dim(&self.train[0].dynamics)
     }
 
     fn action_dim(&self) -> usize {

@@ -6,8 +6,8 @@
 //! gait, and every visited state is labelled with the controller's noise-free action
 //! u = g(x), so the fit sees how the controller corrects a deviation.
 
-use cgps_core::Split;
 use cgps_core::fit::{FitData, FitGroup};
+use cgps_core::{Problem, Split};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -125,16 +125,15 @@ pub fn demo_policy_data(task: &Task, params: &DemoPolicyParams) -> Result<FitDat
             }
         }
     }
-    let (n, m) = (x0_dim(&states)?, model.action_dim());
+    if states.is_empty() {
+        return Err(SimError::InvalidParameter {
+            name: "init.demo_policy".into(),
+            reason: "no condition starts upright, so there is nothing to fit".into(),
+        });
+    }
+    let (n, m) = (Problem::state_dim(task), model.action_dim());
     let xs = DMatrix::from_fn(states.len(), n, |r, c| states[r][c]);
     let ys = DMatrix::from_fn(labels.len(), m, |r, c| labels[r][c]);
     let a_inv = DMatrix::identity(m, m) / (params.policy_std * params.policy_std);
     Ok(FitData::new(xs, ys, vec![0; labels.len()], vec![FitGroup { lambda: 1.0, a_inv }])?)
-}
-
-fn x0_dim(states: &[DVector<f64>]) -> Result<usize> {
-    states.first().map(DVector::len).ok_or_else(|| SimError::InvalidParameter {
-        name: "init.demo_policy".into(),
-        reason: "no condition starts upright, so there is nothing to fit".into(),
-    })
 }

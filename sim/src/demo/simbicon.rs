@@ -273,6 +273,14 @@ pub struct Gait {
     pub strike: f64,
 }
 
+impl Gait {
+    /// The gait as policy inputs (`[task] gait_features`): the stance leg as −1 (leg 0) or +1
+    /// (leg 1), the Strike weight α, and d.
+    pub fn features(&self) -> [f64; 3] {
+        [if self.stance == 0 { -1.0 } else { 1.0 }, self.strike, self.d]
+    }
+}
+
 /// The controller. Its torques are a function of the state: [`Simbicon::gait`] reads the
 /// stance leg and the Lift→Strike weight from x, and [`Simbicon::action`] keeps no memory
 /// but a count of the leg swaps it has seen.
