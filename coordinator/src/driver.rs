@@ -134,7 +134,8 @@ fn step(
     results: Vec<TrajectoryResult>,
 ) -> Result<IterationRecord, CoordinatorError> {
     cgps.apply_results(results)?;
-    cgps.update_policy()?;
+    let fit = cgps.update_policy()?;
+    tracing::debug!(samples = fit.samples, loss = fit.loss_after, "policy fitted");
     cgps.update_duals()?;
     let evaluation = cgps.evaluate(task)?;
     Ok(cgps.finish_iteration(evaluation)?.clone())

@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Algorithm;
 use super::baselines::BaselineParams;
+use super::tube::TubeParams;
 use crate::duals::DualParams;
 use crate::error::{CoreError, Result};
 use crate::fit::FitParams;
@@ -29,6 +30,9 @@ pub struct CgpsConfig {
     pub samples_per_condition: usize,
     /// Where those samples come from (default: rollouts of q's controller).
     pub sample_source: SampleSource,
+    /// Keep the policy fit and the KL estimates to the samples inside q's tube around its
+    /// nominal (`[cgps.tube]`; off by default, see [`tube`](super::tube)).
+    pub tube: Option<TubeParams>,
     /// The policy architecture.
     pub policy: PolicyConfig,
     /// Trajectory optimization (Algorithm 2).
@@ -52,6 +56,7 @@ impl Default for CgpsConfig {
             inner_iterations: 1,
             samples_per_condition: 10,
             sample_source: SampleSource::default(),
+            tube: None,
             policy: PolicyConfig::default(),
             traj_opt: TrajOptParams::default(),
             fit: FitParams::default(),
@@ -76,6 +81,9 @@ impl CgpsConfig {
         }
         if self.samples_per_condition == 0 {
             return bad("samples_per_condition", "must be at least 1");
+        }
+        if let Some(tube) = &self.tube {
+            prefixed("tube", tube.validate())?;
         }
         prefixed("policy", self.policy.validate())?;
         prefixed("traj_opt", self.traj_opt.validate())?;

@@ -17,6 +17,7 @@ pub mod driver;
 pub mod job;
 pub mod record;
 pub mod state;
+pub mod tube;
 
 pub use algorithm::Algorithm;
 pub use config::CgpsConfig;

@@ -13,6 +13,7 @@ use super::baselines::{self, DaggerSample};
 use super::config::CgpsConfig;
 use super::job::{TrajectoryJob, TrajectoryResult};
 use super::record::{Evaluation, IterationRecord, IterationTimings};
+use super::tube;
 use crate::duals::{Duals, LambdaStats};
 use crate::error::{CoreError, Result};
 use crate::fit::{self, FitData, FitGroup, FitReport, StepWeights};
@@ -295,6 +296,15 @@ impl Cgps {
         pending.timings.jobs_wall = pending.started.elapsed().as_secs_f64();
         for r in &results {
             self.q[r.condition] = r.q.clone();
+        }
+        let mut results = results;
+        if let (Some(tube), true) =
+            (&self.config.tube, self.config.algorithm.optimizes_trajectories())
+        {
+            for r in &mut results {
+                let (kept, _) = tube::in_tube(&r.q, &r.samples, self.config.sample_source, tube)?;
+                r.samples = kept;
+            }
         }
         pending.results = results;
         pending.phase = Phase::ResultsApplied;

@@ -100,6 +100,7 @@ pub fn fit_policy(
         converged,
         termination,
         evaluations: objective.evaluations(),
+        samples: data.len(),
         unweighted_fallback,
         seconds: start.elapsed().as_secs_f64(),
     })

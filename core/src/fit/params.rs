@@ -104,6 +104,8 @@ pub struct FitReport {
     pub termination: String,
     /// Objective evaluations (each a forward and a backward pass over every sample).
     pub evaluations: u64,
+    /// N, the samples fitted.
+    pub samples: usize,
     /// True when every λ_g was 0, so the fit used λ_g = 1 (see [`FitData`](super::FitData)).
     pub unweighted_fallback: bool,
     /// Wall time of the whole fit, seconds.
