@@ -26,7 +26,7 @@ fn controller_data() -> (FitData, DMatrix<f64>) {
     let xs = DMatrix::from_fn(states.len(), 4, |r, c| states[r][c]);
     let ys = DMatrix::from_fn(states.len(), 2, |r, c| -(&gain * &states[r])[c]);
     let groups = vec![FitGroup { lambda: 1.0, a_inv: DMatrix::identity(2, 2) }];
-    (FitData::new(xs, ys, vec![0; states.len()], groups).unwrap(), gain)
+    (FitData::new(xs, ys, vec![0; states.len()], groups).expect("fit data"), gain)
 }
 
 fn fresh() -> Cgps {
@@ -35,7 +35,7 @@ fn fresh() -> Cgps {
         CgpsConfig { seed: 3, iterations: 3, samples_per_condition: 4, ..CgpsConfig::default() };
     config.policy.hidden = vec![12];
     let q0 = initial_trajectories(&task, &config);
-    Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).unwrap()
+    Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).expect("valid run")
 }
 
 fn params() -> FitParams {
@@ -46,11 +46,11 @@ fn params() -> FitParams {
 fn the_pretrained_policy_fits_the_data_and_goes_into_iteration_zero() {
     let mut cgps = fresh();
     assert!(cgps.policy().is_none());
-    assert!(cgps.jobs().unwrap().iter().all(|j| j.policy.is_none()));
+    assert!(cgps.jobs().expect("jobs").iter().all(|j| j.policy.is_none()));
 
     let mut cgps = fresh();
     let (data, gain) = controller_data();
-    let report = cgps.pretrain_policy(&data, &params()).unwrap();
+    let report = cgps.pretrain_policy(&data, &params()).expect("pretrain");
     assert!(report.loss_after < 0.01 * report.loss_before, "{report:?}");
     let policy = cgps.policy().expect("fitted").clone();
     for x in [
@@ -61,37 +61,37 @@ fn the_pretrained_policy_fits_the_data_and_goes_into_iteration_zero() {
         let got = policy.mean(&x);
         assert!((&got - &want).norm() < 0.05 * want.norm().max(0.1), "{got} vs {want}");
     }
-    let jobs = cgps.jobs().unwrap();
+    let jobs = cgps.jobs().expect("jobs");
     for job in &jobs {
         assert_eq!(job.policy.as_ref().map(|p| p.params()), Some(policy.params()));
     }
 
     // The same data and seed give the same weights, bit for bit.
     let mut again = fresh();
-    again.pretrain_policy(&data, &params()).unwrap();
-    assert_eq!(again.policy().unwrap().params(), policy.params());
+    again.pretrain_policy(&data, &params()).expect("pretrain");
+    assert_eq!(again.policy().expect("policy").params(), policy.params());
 }
 
 #[test]
 fn pretraining_is_refused_once_the_run_has_started() {
     let (data, _) = controller_data();
     let mut cgps = fresh();
-    cgps.jobs().unwrap();
+    cgps.jobs().expect("jobs");
     let err = cgps.pretrain_policy(&data, &params()).unwrap_err();
     assert!(matches!(err, CoreError::OutOfOrder { .. }), "{err}");
     assert!(cgps.policy().is_none());
 
     let task = PointMassTask::new();
     let mut cgps = fresh();
-    run_iteration(&mut cgps, &task).unwrap();
-    let before = cgps.policy().unwrap().params();
+    run_iteration(&mut cgps, &task).expect("iteration");
+    let before = cgps.policy().expect("policy").params();
     assert!(cgps.pretrain_policy(&data, &params()).is_err());
-    assert_eq!(cgps.policy().unwrap().params(), before);
+    assert_eq!(cgps.policy().expect("policy").params(), before);
     assert_eq!(cgps.iteration(), 1);
 
     // Twice before the start is refused too: the second fit would silently replace the first.
     let mut cgps = fresh();
-    cgps.pretrain_policy(&data, &params()).unwrap();
+    cgps.pretrain_policy(&data, &params()).expect("pretrain");
     assert!(cgps.pretrain_policy(&data, &params()).is_err());
 }
 
@@ -102,10 +102,10 @@ fn the_trajectories_can_start_from_the_pretrained_policy() {
     let mut cgps = fresh();
     // Not before a policy has been fitted.
     assert!(matches!(cgps.follow_policy(&task), Err(CoreError::OutOfOrder { .. })));
-    cgps.pretrain_policy(&data, &params()).unwrap();
+    cgps.pretrain_policy(&data, &params()).expect("pretrain");
     let tracked = cgps.trajectories().to_vec();
-    cgps.follow_policy(&task).unwrap();
-    let policy = cgps.policy().unwrap().clone();
+    cgps.follow_policy(&task).expect("follow");
+    let policy = cgps.policy().expect("policy").clone();
     for (i, (q, old)) in cgps.trajectories().iter().zip(&tracked).enumerate() {
         assert_eq!(q.x_hat()[0], old.x_hat()[0], "condition {i} starts where it did");
         assert_ne!(q.u_hat(), old.u_hat(), "condition {i} still follows the old controller");
@@ -115,6 +115,6 @@ fn the_trajectories_can_start_from_the_pretrained_policy() {
         }
     }
     // The first iteration runs from there.
-    run_iteration(&mut cgps, &task).unwrap();
+    run_iteration(&mut cgps, &task).expect("iteration");
     assert!(cgps.follow_policy(&task).is_err());
 }
