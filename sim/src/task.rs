@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::cost::TaskCost;
 use crate::dynamics::RobotDynamics;
 use crate::error::{Result, SimError};
-use crate::robots::walker::joint;
+use crate::robots::walker::{self, joint};
 use crate::robots::{RobotModel, WalkerParams};
 use crate::spec::{ConditionSpec, RobotSpec, TaskSpec};
 
@@ -95,6 +95,18 @@ impl TaskSpec {
             let std = if i < n / 2 { p.position_std } else { p.velocity_std };
             let z: f64 = StandardNormal.sample(&mut rng);
             mean[i] += std * z;
+        }
+        if matches!(self.robot, RobotSpec::Walker(_)) {
+            // The perturbation moves the feet off the ground (or into it): the walker is
+            // raised or lowered so that its lower foot touches the ground, as it would stand.
+            // Left in the air, it drops onto whichever foot the perturbation made lower, and
+            // which foot that is changes the whole gait that follows.
+            let (model, terrain) = (dynamics.model(), dynamics.terrain());
+            let poses = model.link_poses(&mean.as_slice()[..model.state_dim() / 2]);
+            let lowest = (0..2)
+                .map(|leg| walker::foot_clearance(model, terrain, &poses, leg))
+                .fold(f64::INFINITY, f64::min);
+            mean[1] -= lowest;
         }
         let mean = dynamics.observe(mean.as_slice());
         let mut cov = DMatrix::zeros(mean.len(), mean.len());

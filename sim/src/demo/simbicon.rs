@@ -44,7 +44,7 @@ use nalgebra::{DVector, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
-use crate::robots::walker::{joint, link};
+use crate::robots::walker::{self, joint, link};
 use crate::robots::{LinkPose, RobotModel};
 use crate::terrain::Terrain;
 
@@ -346,10 +346,7 @@ impl Simbicon {
 
     /// Height of a foot's lowest point above the ground below it, m.
     fn foot_clearance(&self, poses: &[LinkPose], leg: usize) -> f64 {
-        let f = link::foot(leg);
-        let (a, b) = self.model.link_segment(f, &poses[f]);
-        let r = self.model.links[f].radius;
-        (a.y - self.terrain.height(a.x)).min(b.y - self.terrain.height(b.x)) - r
+        walker::foot_clearance(&self.model, &self.terrain, poses, leg)
     }
 
     /// The torques u = g(x) (clamped to the torque limits) for the state x; counts a step when

@@ -9,7 +9,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
-use crate::robots::{JointModel, LinkAxis, LinkModel, RobotModel};
+use crate::robots::{JointModel, LinkAxis, LinkModel, LinkPose, RobotModel};
+use crate::terrain::Terrain;
 
 /// Parameters of the walker. Lengths are joint-to-joint, masses per link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -108,6 +109,20 @@ pub mod link {
     pub const fn foot(i: usize) -> usize {
         3 + 3 * i
     }
+}
+
+/// Height of foot `leg`'s lowest point above the terrain below it, m (negative when it is in
+/// the ground), for the link poses `poses` of the walker `model`.
+pub fn foot_clearance(
+    model: &RobotModel,
+    terrain: &Terrain,
+    poses: &[LinkPose],
+    leg: usize,
+) -> f64 {
+    let f = link::foot(leg);
+    let (a, b) = model.link_segment(f, &poses[f]);
+    let r = model.links[f].radius;
+    (a.y - terrain.height(a.x)).min(b.y - terrain.height(b.x)) - r
 }
 
 /// Joint indices (and action indices): hip, knee, ankle of leg `i`.
