@@ -135,7 +135,7 @@ fn step(
 ) -> Result<IterationRecord, CoordinatorError> {
     cgps.apply_results(results)?;
     let fit = cgps.update_policy()?;
-    tracing::debug!(samples = fit.samples, loss = fit.loss_after, "policy fitted");
+    tracing::info!(samples = fit.samples, loss = fit.loss_after, "policy fitted");
     cgps.update_duals()?;
     let evaluation = cgps.evaluate(task)?;
     Ok(cgps.finish_iteration(evaluation)?.clone())
