@@ -16,6 +16,7 @@ pub mod config;
 pub mod driver;
 pub mod job;
 pub mod record;
+pub mod rollout;
 pub mod state;
 pub mod tube;
 
@@ -24,4 +25,5 @@ pub use config::CgpsConfig;
 pub use driver::{run_in_process, run_iteration};
 pub use job::{JobTimings, TrajectoryJob, TrajectoryResult, nominal_cost, run_job};
 pub use record::{Evaluation, IterationRecord, IterationTimings};
-pub use state::{Cgps, FAILED_ROLLOUT_COST, policy_cost, policy_rollout, rollout_cost};
+pub use rollout::{FAILED_ROLLOUT_COST, policy_cost, policy_rollout, rollout_cost};
+pub use state::Cgps;

@@ -13,22 +13,16 @@ use super::baselines::{self, DaggerSample};
 use super::config::CgpsConfig;
 use super::job::{TrajectoryJob, TrajectoryResult};
 use super::record::{Evaluation, IterationRecord, IterationTimings};
+use super::rollout::policy_cost;
 use super::tube;
 use crate::duals::{Duals, LambdaStats};
 use crate::error::{CoreError, Result};
 use crate::fit::{self, FitData, FitGroup, FitReport, StepWeights};
 use crate::kl;
 use crate::policy::GaussianMlpPolicy;
-use crate::policy_linearization::PolicyLinearization;
 use crate::problem::{Problem, Split};
 use crate::rng::{self, StreamPurpose};
-use crate::sampling;
 use crate::trajectory::TrajectoryDistribution;
-
-/// The cost reported for a policy rollout that failed (the simulator diverged or produced
-/// non-finite states): the "clamped to the maximum cost" of the paper's Figure 1. Finite, so
-/// that records survive JSON round trips.
-pub const FAILED_ROLLOUT_COST: f64 = 1e12;
 
 /// Where the current iteration stands. An iteration goes
 /// `jobs → apply_results → update_policy → update_duals → evaluate → finish_iteration`.
@@ -297,14 +291,13 @@ impl Cgps {
         for r in &results {
             self.q[r.condition] = r.q.clone();
         }
-        let mut results = results;
-        if let (Some(tube), true) =
-            (&self.config.tube, self.config.algorithm.optimizes_trajectories())
-        {
-            for r in &mut results {
-                let (kept, _) = tube::in_tube(&r.q, &r.samples, self.config.sample_source, tube)?;
-                r.samples = kept;
-            }
+        if let Some(tube) = &self.config.tube {
+            tube::keep_in_tube(
+                &mut results,
+                self.config.algorithm,
+                self.config.sample_source,
+                tube,
+            )?;
         }
         pending.results = results;
         pending.phase = Phase::ResultsApplied;
@@ -561,45 +554,4 @@ fn states_per_step(r: &TrajectoryResult) -> std::borrow::Cow<'_, [DMatrix<f64>]>
             .map(|t| DMatrix::from_fn(n, r.rollouts.len(), |i, j| r.rollouts[j].states[t][i]))
             .collect(),
     )
-}
-
-/// Σ_t ℓ_t of the deterministic policy's rollout on one condition, or
-/// [`FAILED_ROLLOUT_COST`] when the rollout fails or leaves the finite numbers.
-pub fn policy_cost(
-    problem: &dyn Problem,
-    split: Split,
-    i: usize,
-    policy: &dyn PolicyLinearization,
-) -> f64 {
-    rollout_cost(problem, split, i, &policy_rollout(problem, split, i, policy))
-}
-
-/// The deterministic policy's rollout (μπ, noise removed) from condition `i`'s mean initial
-/// state over the horizon: the states and actions.
-pub fn policy_rollout(
-    problem: &dyn Problem,
-    split: Split,
-    i: usize,
-    policy: &dyn PolicyLinearization,
-) -> Result<sampling::StatesAndActions> {
-    let c = problem.condition(split, i);
-    sampling::rollout(c.dynamics, c.initial.mean(), problem.horizon(), &mut |_, x| policy.mean(x))
-}
-
-/// [`policy_cost`] of a rollout already made with [`policy_rollout`].
-pub fn rollout_cost(
-    problem: &dyn Problem,
-    split: Split,
-    i: usize,
-    rollout: &Result<sampling::StatesAndActions>,
-) -> f64 {
-    let c = problem.condition(split, i);
-    match rollout {
-        Ok((xs, us)) => {
-            let total: f64 =
-                xs.iter().zip(us).enumerate().map(|(t, (x, u))| c.cost.value(t, x, u)).sum();
-            if total.is_finite() { total.min(FAILED_ROLLOUT_COST) } else { FAILED_ROLLOUT_COST }
-        }
-        Err(_) => FAILED_ROLLOUT_COST,
-    }
 }
