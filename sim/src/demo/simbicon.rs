@@ -327,7 +327,8 @@ impl Simbicon {
         let poses = self.model.link_poses(&x[..9]);
         let com = self.model.center_of_mass(&x[..9]);
         let xi = com.x + p.capture_time * self.model.center_of_mass_velocity(x).x;
-        let clearance = [self.foot_clearance(&poses, 0), self.foot_clearance(&poses, 1)];
+        let clearance =
+            [0, 1].map(|leg| walker::foot_clearance(&self.model, &self.terrain, &poses, leg));
         let reach = |leg: usize| (self.ankle(&poses, leg).x - (xi - p.capture_offset)).abs();
         let down = clearance.map(|c| c < p.contact_distance);
         let stance = match down {
@@ -342,11 +343,6 @@ impl Simbicon {
         let reach = (xi - self.ankle(&poses, stance).x).abs();
         let r = ((reach - p.strike_distance) / p.blend_width + 0.5).clamp(0.0, 1.0);
         Gait { stance, d, strike: r * r * (3.0 - 2.0 * r) }
-    }
-
-    /// Height of a foot's lowest point above the ground below it, m.
-    fn foot_clearance(&self, poses: &[LinkPose], leg: usize) -> f64 {
-        walker::foot_clearance(&self.model, &self.terrain, poses, leg)
     }
 
     /// The torques u = g(x) (clamped to the torque limits) for the state x; counts a step when
