@@ -102,26 +102,31 @@ async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, Coordi
     let config = handle.config.cgps.clone();
     blocking(move || {
         let task_error = |e: cgps_sim::SimError| CoordinatorError::Task(e.to_string());
-        let initial = task.initial_trajectories().map_err(task_error)?;
-        let fit = config.fit.clone();
-        let mut cgps =
-            Cgps::new(config, initial, task.state_dim(), task.action_dim(), task.policy_inputs())?;
-        if let Some(p) = &task.spec().init.demo_policy {
-            let data = cgps_sim::demo::demo_policy_data(&task, p).map_err(task_error)?;
-            let params = FitParams { max_iterations: p.fit_iterations, ..fit };
+        let (n, m, inputs) = (task.state_dim(), task.action_dim(), task.policy_inputs());
+        let Some(p) = &task.spec().init.demo_policy else {
+            let initial = task.initial_trajectories().map_err(task_error)?;
+            return Ok(Cgps::new(config, initial, n, m, inputs)?);
+        };
+        let data = cgps_sim::demo::demo_policy_data(&task, p).map_err(task_error)?;
+        let params = FitParams { max_iterations: p.fit_iterations, ..config.fit.clone() };
+        let (cgps, report) = if p.follow_policy {
+            // The q_i follow the fitted policy, so the demonstration's tracked q_i are not needed.
+            Cgps::from_fitted_policy(config, &*task, inputs, &data, &params)?
+        } else {
+            let initial = task.initial_trajectories().map_err(task_error)?;
+            let mut cgps = Cgps::new(config, initial, n, m, inputs)?;
             let report = cgps.pretrain_policy(&data, &params)?;
-            let evaluation = cgps.evaluate(&*task)?;
-            tracing::info!(
-                samples = data.len(),
-                loss = report.loss_after,
-                seconds = report.seconds,
-                cost_train = ?evaluation.train_cost,
-                "policy fitted to the demonstration"
-            );
-            if p.follow_policy {
-                cgps.follow_policy(&*task)?;
-            }
-        }
+            (cgps, report)
+        };
+        let evaluation = cgps.evaluate(&*task)?;
+        tracing::info!(
+            samples = data.len(),
+            loss = report.loss_after,
+            seconds = report.seconds,
+            cost_train = ?evaluation.train_cost,
+            follow_policy = p.follow_policy,
+            "policy fitted to the demonstration"
+        );
         Ok(cgps)
     })
     .await?

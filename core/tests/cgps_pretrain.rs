@@ -118,3 +118,36 @@ fn the_trajectories_can_start_from_the_pretrained_policy() {
     run_iteration(&mut cgps, &task).expect("iteration");
     assert!(cgps.follow_policy(&task).is_err());
 }
+
+#[test]
+fn a_run_started_from_the_fitted_policy_is_the_same_as_fitting_and_following() {
+    let task = PointMassTask::new();
+    let (data, _) = controller_data();
+    let mut stepwise = fresh();
+    stepwise.pretrain_policy(&data, &params()).expect("pretrain");
+    stepwise.follow_policy(&task).expect("follow");
+
+    let config = stepwise.config().clone();
+    let (mut direct, report) =
+        Cgps::from_fitted_policy(config, &task, vec![0, 1, 2, 3], &data, &params())
+            .expect("start from the fitted policy");
+    assert!(report.loss_after < 0.01 * report.loss_before, "{report:?}");
+    let json = |c: &Cgps| serde_json::to_string(c).expect("serialize");
+    assert_eq!(json(&direct), json(&stepwise), "the same run state, bit for bit");
+
+    // And the same first iteration (its wall-clock timings aside).
+    run_iteration(&mut stepwise, &task).expect("iteration");
+    run_iteration(&mut direct, &task).expect("iteration");
+    assert_eq!(direct.policy().map(|p| p.params()), stepwise.policy().map(|p| p.params()));
+    let q = |c: &Cgps| serde_json::to_string(c.trajectories()).expect("serialize");
+    assert_eq!(q(&direct), q(&stepwise));
+    let (a, b) = (&direct.history()[0], &stepwise.history()[0]);
+    assert_eq!((&a.cost_q, &a.cost_policy, &a.kl), (&b.cost_q, &b.cost_policy, &b.kl));
+
+    // Bad data leaves nothing half-built: an error, not a run.
+    let (xs, ys) = (DMatrix::zeros(3, 5), DMatrix::zeros(3, 2));
+    let groups = vec![FitGroup { lambda: 1.0, a_inv: DMatrix::identity(2, 2) }];
+    let bad = FitData::new(xs, ys, vec![0; 3], groups).expect("fit data");
+    let config = stepwise.config().clone();
+    assert!(Cgps::from_fitted_policy(config, &task, vec![0, 1, 2, 3], &bad, &params()).is_err());
+}

@@ -2,12 +2,41 @@
 //! iteration, and q_i that follow it.
 
 use super::Cgps;
+use crate::TrajectoryDistribution;
+use crate::cgps::CgpsConfig;
 use crate::error::{CoreError, Result};
 use crate::fit::{self, FitData, FitParams, FitReport};
+use crate::policy::GaussianMlpPolicy;
 use crate::problem::{Problem, Split};
-use crate::trajopt::policy_distribution;
+use crate::rng::{self, StreamPurpose};
+use crate::trajopt::{TrajOptParams, policy_distribution};
 
 impl Cgps {
+    /// Starts a run from a policy fitted to `data` instead of from given q_i: the same as
+    /// [`Self::new`], [`Self::pretrain_policy`] and [`Self::follow_policy`] in turn, bit for
+    /// bit, without computing initial q_i only to replace them. The q_i follow the fitted
+    /// policy on each of `problem`'s training conditions for its horizon.
+    pub fn from_fitted_policy(
+        config: CgpsConfig,
+        problem: &dyn Problem,
+        policy_inputs: Vec<usize>,
+        data: &FitData,
+        params: &FitParams,
+    ) -> Result<(Self, FitReport)> {
+        config.validate()?;
+        let (n, m, horizon) = (problem.state_dim(), problem.action_dim(), problem.horizon());
+        let mut init_rng = rng::stream(config.seed, 0, 0, StreamPurpose::PolicyInit);
+        let mut policy =
+            GaussianMlpPolicy::new(&config.policy, n, m, policy_inputs, &mut init_rng)?;
+        let report = fit::fit_policy(&mut policy, data, params)?;
+        let q = follow(problem, &policy, horizon, &config.traj_opt)?;
+        let inputs = policy.input_indices().to_vec();
+        let mut cgps = Self::new(config, q, n, m, inputs)?;
+        cgps.policy = policy;
+        cgps.policy_fitted = true;
+        Ok((cgps, report))
+    }
+
     /// Fits the policy to `data` before the first iteration, for example to a demonstration
     /// controller's actions on its own noisy rollouts. Iteration 0's trajectory optimization
     /// then already sees a policy, so the constraint acts from the start, and the first fit to
@@ -47,14 +76,22 @@ impl Cgps {
                 got: problem.num_conditions(Split::Train).to_string(),
             });
         }
-        let params = &self.config.traj_opt;
-        let q = (0..self.q.len())
-            .map(|i| {
-                let c = problem.condition(Split::Train, i);
-                policy_distribution(c.dynamics, &self.policy, c.initial, self.horizon, params)
-            })
-            .collect::<Result<Vec<_>>>()?;
-        self.q = q;
+        self.q = follow(problem, &self.policy, self.horizon, &self.config.traj_opt)?;
         Ok(())
     }
+}
+
+/// The distribution that follows `policy` on each of `problem`'s training conditions.
+fn follow(
+    problem: &dyn Problem,
+    policy: &GaussianMlpPolicy,
+    horizon: usize,
+    params: &TrajOptParams,
+) -> Result<Vec<TrajectoryDistribution>> {
+    (0..problem.num_conditions(Split::Train))
+        .map(|i| {
+            let c = problem.condition(Split::Train, i);
+            policy_distribution(c.dynamics, policy, c.initial, horizon, params)
+        })
+        .collect()
 }
