@@ -15,7 +15,13 @@
 //!   likewise) with the Strike weight and d.
 //! - `NOISE`, `NOISY_ROLLOUTS`: add that many rollouts per condition with N(0, NOISE²) torque
 //!   noise to the first round's set (what `[task.init.demo_policy]` fits to).
-//! - `HIDDEN`, `ROUNDS`, `FIT_ITERS`: hidden units, DAGGER rounds, L-BFGS iterations per fit.
+//! - `HIDDEN`, `ROUNDS`, `FIT_ITERS`, `SEED`: hidden units, DAGGER rounds, L-BFGS iterations
+//!   per fit, the seed of the initial weights.
+//! - `PASSIVE`: 1 or 2 zeroes the swing or the stance ankle's torque in the controller (a
+//!   demonstration with one feedback loop fewer).
+//!
+//! Each round also prints the rms torque left unexplained per output, and a fall's first step
+//! (torso below 0.8 m or tilted beyond 0.8 rad).
 use cgps_core::fit::{FitData, FitGroup, FitParams, fit_policy};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
@@ -50,7 +56,23 @@ fn main() {
             .unwrap()
     };
     for i in 0..conditions {
-        let r = demo::demo_rollout(&task, Split::Train, i, horizon).unwrap();
+        let r = {
+            let dynamics = task.dynamics(Split::Train, i).unwrap();
+            let mut g = oracle(i);
+            let mut xs = vec![task.initial(Split::Train, i).unwrap().mean().clone()];
+            let mut us = vec![];
+            for t in 0..horizon {
+                let u = act(&mut g, &xs[t]);
+                if t + 1 < horizon {
+                    let next = dynamics.try_step(t, &xs[t], &u).unwrap();
+                    xs.push(next);
+                }
+                us.push(u);
+            }
+            let verdict = task.success(Split::Train, i, &xs, &us).unwrap();
+            println!("demo {i}: fell {} {:.2} m/s", verdict.fell, verdict.mean_forward_velocity);
+            demo::DemoRollout { x: xs, u: us, steps: g.steps() }
+        };
         let g = oracle(i);
         let terrain = task.dynamics(Split::Train, i).unwrap().terrain().clone();
         for (x, u) in r.x.iter().zip(&r.u) {
@@ -78,7 +100,7 @@ fn main() {
                 let mut x = task.initial(Split::Train, i).unwrap().mean().clone();
                 for t in 0..horizon {
                     let flip = mode == 4 && g.gait(&x).stance == 1;
-                    let label = g.action(&x);
+                    let label = act(&mut g, &x);
                     let z = DVector::from_fn(m, |_, _| {
                         let z: f64 = rand_distr::StandardNormal.sample(&mut r);
                         noise * z
@@ -97,7 +119,7 @@ fn main() {
     }
     let aug_n = states[0].len();
     let config = PolicyConfig { hidden: vec![hidden], ..PolicyConfig::default() };
-    let mut rng = stream(1, 0, 0, StreamPurpose::PolicyInit);
+    let mut rng = stream(env("SEED", 1), 0, 0, StreamPurpose::PolicyInit);
     let mut policy =
         GaussianMlpPolicy::new(&config, aug_n, m, (1..aug_n).collect(), &mut rng).unwrap();
     let limits = DVector::from_vec(vec![150.0, 150.0, 60.0, 150.0, 150.0, 60.0]);
@@ -116,10 +138,17 @@ fn main() {
         .unwrap();
         let report = fit_policy(&mut policy, &data, &params).unwrap();
         let (mut err, mut norm) = (0.0, 0.0);
+        let (mut err_j, mut norm_j) = (DVector::zeros(m), DVector::zeros(m));
         for (x, u) in &demo_pairs {
-            err += (policy.mean(x) - u).norm_squared();
+            let e = policy.mean(x) - u;
+            err += e.norm_squared();
             norm += u.norm_squared();
+            err_j += e.component_mul(&e);
+            norm_j += u.component_mul(u);
         }
+        let per_output: Vec<String> =
+            (0..m).map(|j| format!("{:.0}%", 100.0 * (err_j[j] / norm_j[j]).sqrt())).collect();
+        println!("round {round}: unexplained per torque {}", per_output.join(" "));
         let mut line = format!(
             "round {round}: {count} samples, loss {:.4}, unexplained {:.1}% |",
             report.loss_after,
@@ -135,7 +164,7 @@ fn main() {
                 let flip = mode == 4 && g.gait(&x).stance == 1;
                 let xa = augment(&x, mode, task.model(), &g, &terrain);
                 let u = mirror(policy.mean(&xa), flip);
-                let label = mirror(g.action(&x), flip);
+                let label = mirror(act(&mut g, &x), flip);
                 let upright = x[1] - dynamics.terrain().height(x[0]) > 0.8 && x[2].abs() < 0.8;
                 if upright {
                     states.push(xa);
@@ -150,10 +179,17 @@ fn main() {
                     }
                 }
             }
+            let fall_step = xs
+                .iter()
+                .position(|x| x[1] - dynamics.terrain().height(x[0]) < 0.8 || x[2].abs() > 0.8);
             let verdict = match task.success(Split::Train, i, &xs, &us) {
                 Ok(r) => format!(
                     " {}{:.2}m/s",
-                    if r.fell { "fell " } else { "" },
+                    match (r.fell, fall_step) {
+                        (true, Some(t)) => format!("fell@{t} "),
+                        (true, None) => "fell ".to_string(),
+                        _ => String::new(),
+                    },
                     r.mean_forward_velocity
                 ),
                 Err(e) => format!(" error {e}"),
@@ -162,6 +198,20 @@ fn main() {
         }
         println!("{line}");
     }
+}
+
+/// The controller's torques, with `PASSIVE` = 1 the swing ankle's and 2 the stance ankle's
+/// set to zero.
+fn act(g: &mut demo::Simbicon, x: &DVector<f64>) -> DVector<f64> {
+    let passive: usize = env("PASSIVE", 0);
+    let stance = g.gait(x).stance;
+    let mut u = g.action(x);
+    match passive {
+        1 => u[2 + 3 * (1 - stance)] = 0.0,
+        2 => u[2 + 3 * stance] = 0.0,
+        _ => {}
+    }
+    u
 }
 
 /// The torques with the legs swapped if `flip`.
