@@ -20,7 +20,9 @@
 //! - `PASSIVE`: 1 or 2 zeroes the swing or the stance ankle's torque in the controller (a
 //!   demonstration with one feedback loop fewer).
 //!
-//! Each round also prints the rms torque left unexplained per output, and a fall's first step
+//! It prints the least rms torque any network of 1..m − 1 hidden units leaves unexplained on the
+//! demonstration (its actions lie in a fixed affine subspace of that dimension). Each round
+//! also prints the rms torque left unexplained per output, and a fall's first step
 //! (torso below 0.8 m or tilted beyond 0.8 rad).
 use cgps_core::fit::{FitData, FitGroup, FitParams, fit_policy};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
@@ -118,6 +120,29 @@ fn main() {
         }
     }
     let aug_n = states[0].len();
+    // Every action of a network with h < m hidden units lies in one h-dimensional affine
+    // subspace, so on the demonstration it leaves at least the torque variance outside the best
+    // such subspace (the smallest m − h eigenvalues of the torques' covariance) unexplained.
+    {
+        let count = demo_pairs.len() as f64;
+        let mean = demo_pairs.iter().fold(DVector::zeros(m), |a, (_, u)| a + u) / count;
+        let mut cov = DMatrix::zeros(m, m);
+        let mut norm = 0.0;
+        for (_, u) in &demo_pairs {
+            let d = u - &mean;
+            cov += &d * d.transpose();
+            norm += u.norm_squared();
+        }
+        let mut eig: Vec<f64> = cov.symmetric_eigen().eigenvalues.iter().copied().collect();
+        eig.sort_by(f64::total_cmp);
+        let bounds: Vec<String> = (1..m)
+            .map(|h| {
+                let left: f64 = eig[..m - h].iter().sum();
+                format!("{h} units ≥ {:.1}%", 100.0 * (left / norm).sqrt())
+            })
+            .collect();
+        println!("least unexplained by any network: {}", bounds.join(", "));
+    }
     let config = PolicyConfig { hidden: vec![hidden], ..PolicyConfig::default() };
     let mut rng = stream(env("SEED", 1), 0, 0, StreamPurpose::PolicyInit);
     let mut policy =
