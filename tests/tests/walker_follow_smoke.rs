@@ -1,0 +1,55 @@
+//! A walker run that starts from the policy fitted to the demonstration, with q_i that follow
+//! it (`[task.init.demo_policy] follow_policy = true`), through the real service: `cgps train`
+//! with an embedded coordinator and workers over loopback gRPC. The run starts where the
+//! fitted policy is (π and q agree in iteration 0), and one worker or two give the same policy
+//! file, bit for bit.
+
+use std::path::Path;
+
+use cgps_tests::procs::cgps_bin;
+
+fn train(workers: &str, out: &Path) -> Vec<serde_json::Value> {
+    let config =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test/walker-follow-smoke.toml");
+    let status = std::process::Command::new(cgps_bin())
+        .arg("train")
+        .arg(&config)
+        .args(["--workers", workers, "--no-progress", "--out"])
+        .arg(out)
+        .status()
+        .expect("cgps train runs");
+    assert!(status.success(), "cgps train --workers {workers} failed");
+    let events = std::fs::read_to_string(out.join("events.jsonl")).expect("events.jsonl");
+    events
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("JSON line"))
+        .filter_map(|v| v.get("iteration").cloned())
+        .collect()
+}
+
+fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+}
+
+#[test]
+fn a_walker_run_starts_from_the_fitted_policy_and_does_not_depend_on_the_worker_count() {
+    let dir = tempfile::tempdir().expect("scratch dir");
+    let (one, two) = (dir.path().join("one"), dir.path().join("two"));
+    let records = train("2", &two);
+    assert_eq!(records.len(), 2, "one record per iteration");
+
+    // q_0 is the fitted policy's own linearization, so after iteration 0 the two still agree:
+    // π's cost is within 10% of q's and the KL is small on both conditions.
+    let first = &records[0];
+    let (q, pi, kl) =
+        (numbers(&first["cost_q"]), numbers(&first["cost_policy"]), numbers(&first["kl"]));
+    eprintln!("iteration 0: q {q:?}, policy {pi:?}, KL {kl:?}");
+    for i in 0..q.len() {
+        assert!((pi[i] / q[i] - 1.0).abs() < 0.1, "condition {i}: policy {} vs q {}", pi[i], q[i]);
+        assert!(kl[i] < 1.0, "condition {i}: KL {} nats per step", kl[i]);
+    }
+
+    train("1", &one);
+    let policy = |run: &Path| std::fs::read(run.join("policy.json")).expect("policy.json");
+    assert!(policy(&one) == policy(&two), "1 and 2 workers gave different policies");
+}
