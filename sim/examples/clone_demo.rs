@@ -19,6 +19,10 @@
 //!   per fit, the seed of the initial weights.
 //! - `PASSIVE`: 1 or 2 zeroes the swing or the stance ankle's torque in the controller (a
 //!   demonstration with one feedback loop fewer).
+//! - `PROJECT`, `DROP`, `UNSCALED`: project the controller's torques onto a `PROJECT`-dimensional
+//!   affine subspace of its own rollouts' torques (scaled by the torque limits unless
+//!   `UNSCALED=1`): the principal directions but the `DROP`-th smallest (default 1), which it
+//!   prints. A network of `PROJECT` hidden units can only take actions in such a subspace.
 //!
 //! It prints the least rms torque any network of 1..m − 1 hidden units leaves unexplained on the
 //! demonstration (its actions lie in a fixed affine subspace of that dimension). Each round
@@ -57,6 +61,37 @@ fn main() {
         demo::Simbicon::new(spec.demo.clone(), task.model().clone(), dynamics.terrain().clone())
             .unwrap()
     };
+    // PROJECT = k: the controller's torques (scaled by the torque limits) are projected onto
+    // the k-dimensional affine subspace that best fits its own rollouts' torques.
+    let project: usize = env("PROJECT", 0);
+    if project > 0 {
+        let mut us = vec![];
+        for i in 0..conditions {
+            us.extend(demo::demo_rollout(&task, Split::Train, i, horizon).unwrap().u);
+        }
+        let scale = if env("UNSCALED", 0) == 1 {
+            DVector::from_element(m, 1.0)
+        } else {
+            DVector::from_vec(vec![150.0, 150.0, 60.0, 150.0, 150.0, 60.0])
+        };
+        let scaled: Vec<DVector<f64>> = us.iter().map(|u| u.component_div(&scale)).collect();
+        let mean = scaled.iter().fold(DVector::zeros(m), |a, u| a + u) / scaled.len() as f64;
+        let mut cov = DMatrix::zeros(m, m);
+        for u in &scaled {
+            cov += (u - &mean) * (u - &mean).transpose();
+        }
+        let eig = cov.symmetric_eigen();
+        let mut order: Vec<usize> = (0..m).collect();
+        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        // DROP = j: the j-th smallest direction takes the smallest one's place (with
+        // PROJECT = m − 1 it is the one left out).
+        let drop: usize = env("DROP", 1);
+        order.swap(m - 1, m - drop);
+        let basis = DMatrix::from_fn(m, project, |r, c| eig.eigenvectors[(r, order[c])]);
+        let dropped = eig.eigenvectors.column(order[m - 1]).transpose();
+        println!("dropped direction {dropped:.2} (variance {:.3e})", eig.eigenvalues[order[m - 1]]);
+        let _ = PROJECTION.set((mean, basis, scale));
+    }
     for i in 0..conditions {
         let r = {
             let dynamics = task.dynamics(Split::Train, i).unwrap();
@@ -236,8 +271,18 @@ fn act(g: &mut demo::Simbicon, x: &DVector<f64>) -> DVector<f64> {
         2 => u[2 + 3 * stance] = 0.0,
         _ => {}
     }
-    u
+    match PROJECTION.get() {
+        Some((mean, basis, scale)) => {
+            let z = u.component_div(scale) - mean;
+            (mean + basis * (basis.transpose() * z)).component_mul(scale)
+        }
+        None => u,
+    }
 }
+
+/// `PROJECT`'s affine subspace: mean, orthonormal basis and scale of the torques.
+static PROJECTION: std::sync::OnceLock<(DVector<f64>, DMatrix<f64>, DVector<f64>)> =
+    std::sync::OnceLock::new();
 
 /// The torques with the legs swapped if `flip`.
 fn mirror(mut u: DVector<f64>, flip: bool) -> DVector<f64> {
