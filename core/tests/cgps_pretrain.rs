@@ -77,7 +77,7 @@ fn pretraining_is_refused_once_the_run_has_started() {
     let (data, _) = controller_data();
     let mut cgps = fresh();
     cgps.jobs().expect("jobs");
-    let err = cgps.pretrain_policy(&data, &params()).unwrap_err();
+    let err = cgps.pretrain_policy(&data, &params()).expect_err("refused once started");
     assert!(matches!(err, CoreError::OutOfOrder { .. }), "{err}");
     assert!(cgps.policy().is_none());
 

@@ -57,9 +57,9 @@ fn main() {
     let mut labels: Vec<DVector<f64>> = vec![];
     let mut demo_pairs = vec![];
     let oracle = |i: usize| -> demo::Simbicon {
-        let dynamics = task.dynamics(Split::Train, i).unwrap();
+        let dynamics = task.dynamics(Split::Train, i).expect("training condition");
         demo::Simbicon::new(spec.demo.clone(), task.model().clone(), dynamics.terrain().clone())
-            .unwrap()
+            .expect("controller")
     };
     // PROJECT = k: the controller's torques (scaled by the torque limits) are projected onto
     // the k-dimensional affine subspace that best fits its own rollouts' torques.
@@ -67,7 +67,9 @@ fn main() {
     if project > 0 {
         let mut us = vec![];
         for i in 0..conditions {
-            us.extend(demo::demo_rollout(&task, Split::Train, i, horizon).unwrap().u);
+            us.extend(
+                demo::demo_rollout(&task, Split::Train, i, horizon).expect("demonstration").u,
+            );
         }
         let scale = if env("UNSCALED", 0) == 1 {
             DVector::from_element(m, 1.0)
@@ -94,24 +96,24 @@ fn main() {
     }
     for i in 0..conditions {
         let r = {
-            let dynamics = task.dynamics(Split::Train, i).unwrap();
+            let dynamics = task.dynamics(Split::Train, i).expect("training condition");
             let mut g = oracle(i);
-            let mut xs = vec![task.initial(Split::Train, i).unwrap().mean().clone()];
+            let mut xs = vec![task.initial(Split::Train, i).expect("initial state").mean().clone()];
             let mut us = vec![];
             for t in 0..horizon {
                 let u = act(&mut g, &xs[t]);
                 if t + 1 < horizon {
-                    let next = dynamics.try_step(t, &xs[t], &u).unwrap();
+                    let next = dynamics.try_step(t, &xs[t], &u).expect("demonstration step");
                     xs.push(next);
                 }
                 us.push(u);
             }
-            let verdict = task.success(Split::Train, i, &xs, &us).unwrap();
+            let verdict = task.success(Split::Train, i, &xs, &us).expect("verdict");
             println!("demo {i}: fell {} {:.2} m/s", verdict.fell, verdict.mean_forward_velocity);
             demo::DemoRollout { x: xs, u: us, steps: g.steps() }
         };
         let g = oracle(i);
-        let terrain = task.dynamics(Split::Train, i).unwrap().terrain().clone();
+        let terrain = task.dynamics(Split::Train, i).expect("training condition").terrain().clone();
         for (x, u) in r.x.iter().zip(&r.u) {
             let flip = mode == 4 && g.gait(x).stance == 1;
             let x = &augment(x, mode, task.model(), &g, &terrain);
@@ -130,11 +132,11 @@ fn main() {
         use rand_distr::Distribution;
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for i in 0..conditions {
-            let dynamics = task.dynamics(Split::Train, i).unwrap();
+            let dynamics = task.dynamics(Split::Train, i).expect("training condition");
             let terrain = dynamics.terrain().clone();
             for _ in 0..noisy {
                 let mut g = oracle(i);
-                let mut x = task.initial(Split::Train, i).unwrap().mean().clone();
+                let mut x = task.initial(Split::Train, i).expect("initial state").mean().clone();
                 for t in 0..horizon {
                     let flip = mode == 4 && g.gait(&x).stance == 1;
                     let label = act(&mut g, &x);
@@ -181,7 +183,7 @@ fn main() {
     let config = PolicyConfig { hidden: vec![hidden], ..PolicyConfig::default() };
     let mut rng = stream(env("SEED", 1), 0, 0, StreamPurpose::PolicyInit);
     let mut policy =
-        GaussianMlpPolicy::new(&config, aug_n, m, (1..aug_n).collect(), &mut rng).unwrap();
+        GaussianMlpPolicy::new(&config, aug_n, m, (1..aug_n).collect(), &mut rng).expect("policy");
     let limits = DVector::from_vec(vec![150.0, 150.0, 60.0, 150.0, 150.0, 60.0]);
     let a_inv = DMatrix::from_diagonal(&limits.map(|l| 1.0 / (l * l)));
     let params = FitParams { max_iterations: iters, ..FitParams::default() };
@@ -195,8 +197,8 @@ fn main() {
             vec![0; count],
             vec![FitGroup { lambda: 1.0, a_inv: a_inv.clone() }],
         )
-        .unwrap();
-        let report = fit_policy(&mut policy, &data, &params).unwrap();
+        .expect("fit data");
+        let report = fit_policy(&mut policy, &data, &params).expect("fit");
         let (mut err, mut norm) = (0.0, 0.0);
         let (mut err_j, mut norm_j) = (DVector::zeros(m), DVector::zeros(m));
         for (x, u) in &demo_pairs {
@@ -215,10 +217,10 @@ fn main() {
             100.0 * (err / norm).sqrt()
         );
         for i in 0..conditions {
-            let dynamics = task.dynamics(Split::Train, i).unwrap();
+            let dynamics = task.dynamics(Split::Train, i).expect("training condition");
             let mut g = oracle(i);
             let terrain = dynamics.terrain().clone();
-            let mut x = task.initial(Split::Train, i).unwrap().mean().clone();
+            let mut x = task.initial(Split::Train, i).expect("initial state").mean().clone();
             let (mut xs, mut us) = (vec![], vec![]);
             for t in 0..horizon {
                 let flip = mode == 4 && g.gait(&x).stance == 1;
