@@ -55,7 +55,7 @@ fn rollouts_are_cut_where_they_leave_the_tube_and_marginals_are_tested_per_step(
     // a² + b²/4 = 2.25 is close to its value at t = 0); back inside at t = 2, both stay cut.
     let xs = samples([
         [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)],
-        [(1.0, 1.0), (1.0, 2.2360679774997896), (0.0, 4.0)],
+        [(1.0, 1.0), (1.0, 5f64.sqrt()), (0.0, 4.0)],
         [(0.0, 0.0), (0.0, 0.0), (0.0, 0.0)],
     ]);
     let q = q();

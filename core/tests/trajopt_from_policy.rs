@@ -24,14 +24,16 @@ fn a_linear_policy_on_a_linear_system_matches_the_closed_form() {
     let gain = random_matrix(m, n, 5) * 0.3;
     let offset = DVector::from_vec(vec![0.2, -0.1]);
     let sigma = random_spd(m, 6, 0.5);
-    let policy = LinearGaussianPolicy::new(gain.clone(), offset.clone(), sigma.clone()).unwrap();
+    let policy =
+        LinearGaussianPolicy::new(gain.clone(), offset.clone(), sigma.clone()).expect("new");
     let initial = InitialState::new(
         DVector::from_vec(vec![0.5, -0.3, 0.1, 0.0]),
         random_spd(n, 7, 0.1) * 0.01,
     )
-    .unwrap();
+    .expect("new");
     let params = TrajOptParams { noise_variance: 1e-4, ..TrajOptParams::default() };
-    let q = policy_distribution(&sys, &policy, &initial, HORIZON, &params).unwrap();
+    let q = policy_distribution(&sys, &policy, &initial, HORIZON, &params)
+        .expect("policy distribution");
 
     let closed = &sys.a + &sys.b * &gain;
     let noise = DMatrix::identity(n, n) * 1e-4;
@@ -47,7 +49,7 @@ fn a_linear_policy_on_a_linear_system_matches_the_closed_form() {
         // The policy and q agree at every state: the KL is zero at any samples.
         let samples =
             DMatrix::from_fn(n, 3, |r, c| x[r] + 0.1 * (c as f64 - 1.0) * (r as f64 + 1.0));
-        let kl = policy_kl(&policy, &q, t, &samples).unwrap();
+        let kl = policy_kl(&policy, &q, t, &samples).expect("policy kl");
         assert!(kl.abs() < 1e-10, "KL at t = {t}: {kl}");
         x = &sys.a * &x + &sys.b * &u + &sys.c;
         s = &closed * &s * closed.transpose() + &sys.b * &sigma * sys.b.transpose() + &noise;
@@ -60,10 +62,11 @@ fn a_network_policy_gives_its_jacobian_as_the_gains() {
     let sys = random_linear_system(n, m, 21, 0.0);
     let config = PolicyConfig { hidden: vec![6], init_std: 0.3, ..PolicyConfig::default() };
     let mut rng = stream(2, 0, 0, StreamPurpose::PolicyInit);
-    let policy = GaussianMlpPolicy::new(&config, n, m, (0..n).collect(), &mut rng).unwrap();
-    let initial = InitialState::new(DVector::from_element(n, 0.2), DMatrix::zeros(n, n)).unwrap();
-    let q =
-        policy_distribution(&sys, &policy, &initial, HORIZON, &TrajOptParams::default()).unwrap();
+    let policy = GaussianMlpPolicy::new(&config, n, m, (0..n).collect(), &mut rng).expect("new");
+    let initial =
+        InitialState::new(DVector::from_element(n, 0.2), DMatrix::zeros(n, n)).expect("new");
+    let q = policy_distribution(&sys, &policy, &initial, HORIZON, &TrajOptParams::default())
+        .expect("policy distribution");
     for t in [0, 5, HORIZON - 1] {
         let x = &q.x_hat()[t];
         assert_eq!(q.u_hat()[t], policy.mean(x));
@@ -77,7 +80,7 @@ fn a_network_policy_gives_its_jacobian_as_the_gains() {
         assert_eq!(q.a_cov()[t], policy.covariance());
     }
     // A policy of the wrong width is refused.
-    let narrow = GaussianMlpPolicy::new(&config, n, 1, (0..n).collect(), &mut rng).unwrap();
+    let narrow = GaussianMlpPolicy::new(&config, n, 1, (0..n).collect(), &mut rng).expect("new");
     assert!(
         policy_distribution(&sys, &narrow, &initial, HORIZON, &TrajOptParams::default()).is_err()
     );

@@ -17,7 +17,8 @@ fn score(spec: &TaskSpec, task: &Task) -> (usize, f64) {
         if !rep.fell && rep.mean_forward_velocity > 0.3 {
             ok += 1;
         }
-        dist += r.x.last().unwrap()[0].min(10.0) * if rep.fell { 0.3 } else { 1.0 };
+        dist += r.x.last().expect("a rollout has a state")[0].min(10.0)
+            * if rep.fell { 0.3 } else { 1.0 };
     }
     (ok, dist)
 }
@@ -28,7 +29,7 @@ fn main() {
     spec.train.insert(0, ConditionSpec::default());
     spec.horizon = Some(1000);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-        std::env::var("SEED").map(|s| s.parse().unwrap()).unwrap_or(1),
+        std::env::var("SEED").map(|s| s.parse().expect("SEED is an integer")).unwrap_or(1),
     );
     let mut best = (0usize, 0.0f64);
     let base = spec.demo.clone();
@@ -64,7 +65,10 @@ fn main() {
         if sc.0 > best.0 || (sc.0 == best.0 && sc.1 > best.1) {
             best = sc;
             best_p = d;
-            println!("it {it} score {sc:?}\n{}", toml::to_string(&best_p).unwrap());
+            println!(
+                "it {it} score {sc:?}\n{}",
+                toml::to_string(&best_p).expect("the parameters serialize")
+            );
         }
     }
 }

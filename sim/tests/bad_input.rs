@@ -28,7 +28,7 @@ fn wrong_lengths_and_nan_are_typed_errors() {
     assert!(matches!(d.step(0, &inf_x, &u), Err(CoreError::NonFinite { .. })));
     // Torques far beyond the limits are clamped, not an error.
     assert!(d.step(0, &x, &DVector::from_element(6, 1e9)).is_ok());
-    assert!(task.success(Split::Train, 0, &[x.clone()], &[]).is_err());
+    assert!(task.success(Split::Train, 0, std::slice::from_ref(&x), &[]).is_err());
     assert!(task.success(Split::Train, 5, &[x.clone(), x.clone()], &[]).is_err());
     assert!(task.success(Split::Train, 0, &[x.clone(), DVector::zeros(3)], &[]).is_err());
     let model = task.model();

@@ -37,14 +37,14 @@ fn walker() -> Task {
 fn labels_are_the_controllers_actions_and_the_set_follows_its_seed() {
     let task = walker();
     let params = DemoPolicyParams { rollouts: 2, ..DemoPolicyParams::default() };
-    let data = demo_policy_data(&task, &params).unwrap();
+    let data = demo_policy_data(&task, &params).expect("demo policy data");
     assert_eq!(data.state_dim(), Problem::state_dim(&task));
     assert!(data.len() > 4 * 2 * HORIZON / 2, "{} samples", data.len());
     assert!(data.len() <= 4 * 2 * HORIZON);
-    let dynamics = task.dynamics(Split::Train, 0).unwrap();
+    let dynamics = task.dynamics(Split::Train, 0).expect("dynamics");
     let g =
         Simbicon::new(task.spec().demo.clone(), task.model().clone(), dynamics.terrain().clone())
-            .unwrap();
+            .expect("new");
     for r in (0..data.len()).step_by(97) {
         let x = DVector::from_iterator(data.state_dim(), data.states().row(r).iter().copied());
         let u = g.clone().action(&x);
@@ -54,9 +54,9 @@ fn labels_are_the_controllers_actions_and_the_set_follows_its_seed() {
     // The noise spreads the rollouts: the same time step differs between rollouts.
     let (first, second) = (data.states().row(0), data.states().row(HORIZON / 2));
     assert_ne!(first, second);
-    assert_eq!(demo_policy_data(&task, &params).unwrap(), data);
+    assert_eq!(demo_policy_data(&task, &params).expect("demo policy data"), data);
     let other = DemoPolicyParams { seed: 1, ..params.clone() };
-    assert_ne!(demo_policy_data(&task, &other).unwrap(), data);
+    assert_ne!(demo_policy_data(&task, &other).expect("demo policy data"), data);
 }
 
 #[test]
@@ -69,7 +69,7 @@ fn bad_settings_are_refused_by_name() {
         (DemoPolicyParams { rollouts: 0, ..Default::default() }, "rollouts"),
         (DemoPolicyParams { fit_iterations: 0, ..Default::default() }, "fit_iterations"),
     ] {
-        let err = demo_policy_data(&task, &p).unwrap_err().to_string();
+        let err = demo_policy_data(&task, &p).expect_err("demo policy data is refused").to_string();
         assert!(err.contains(name), "{err}");
     }
     let mut spec = TaskSpec::swimmer_default();
@@ -82,13 +82,14 @@ fn bad_settings_are_refused_by_name() {
 /// out on every training condition; returns how many walked the horizon without falling.
 fn conditions_walked(task: &Task, noise_std: f64) -> usize {
     let params = DemoPolicyParams { noise_std, ..DemoPolicyParams::default() };
-    let data = demo_policy_data(task, &params).unwrap();
+    let data = demo_policy_data(task, &params).expect("demo policy data");
     let config = PolicyConfig { hidden: vec![10], ..PolicyConfig::default() };
     let (n, m) = (Problem::state_dim(task), task.model().action_dim());
     let mut rng = stream(1, 0, 0, StreamPurpose::PolicyInit);
-    let mut policy = GaussianMlpPolicy::new(&config, n, m, task.policy_inputs(), &mut rng).unwrap();
+    let mut policy =
+        GaussianMlpPolicy::new(&config, n, m, task.policy_inputs(), &mut rng).expect("new");
     let fit = FitParams { max_iterations: params.fit_iterations, ..FitParams::default() };
-    fit_policy(&mut policy, &data, &fit).unwrap();
+    fit_policy(&mut policy, &data, &fit).expect("fit policy");
     // Σπ is the group's A = policy_std²·I.
     let expected = params.policy_std * params.policy_std;
     assert!(
@@ -97,16 +98,16 @@ fn conditions_walked(task: &Task, noise_std: f64) -> usize {
     );
     (0..4)
         .filter(|&i| {
-            let dynamics = task.dynamics(Split::Train, i).unwrap();
-            let mut xs = vec![task.initial(Split::Train, i).unwrap().mean().clone()];
+            let dynamics = task.dynamics(Split::Train, i).expect("dynamics");
+            let mut xs = vec![task.initial(Split::Train, i).expect("initial").mean().clone()];
             let mut us = vec![];
             for t in 0..HORIZON {
                 us.push(policy.mean(&xs[t]));
                 if t + 1 < HORIZON {
-                    xs.push(dynamics.try_step(t, &xs[t], &us[t]).unwrap());
+                    xs.push(dynamics.try_step(t, &xs[t], &us[t]).expect("try step"));
                 }
             }
-            let report = task.success(Split::Train, i, &xs, &us).unwrap();
+            let report = task.success(Split::Train, i, &xs, &us).expect("success");
             eprintln!("noise {noise_std}: condition {i}: {report:?}");
             !report.fell
         })

@@ -26,8 +26,8 @@ fn tasks(seeds: &[u64]) -> (Task, Task) {
 }
 
 fn reader(task: &Task, i: usize) -> Simbicon {
-    let terrain = task.dynamics(Split::Train, i).unwrap().terrain().clone();
-    Simbicon::new(task.spec().demo.clone(), task.model().clone(), terrain).unwrap()
+    let terrain = task.dynamics(Split::Train, i).expect("dynamics").terrain().clone();
+    Simbicon::new(task.spec().demo.clone(), task.model().clone(), terrain).expect("new")
 }
 
 fn expected_features(g: &Simbicon, physical: &DVector<f64>) -> [f64; 3] {
@@ -58,7 +58,7 @@ fn features_follow_the_gait_and_leave_the_physics_unchanged() {
         }
         // The rollout takes steps, so both legs are read as the stance leg at some time.
         assert_eq!(stances.len(), 2, "condition {i}: stance leg never changed");
-        let initial = with.initial(Split::Train, i).unwrap();
+        let initial = with.initial(Split::Train, i).expect("initial");
         assert_eq!(initial.mean(), &demo_with.x[0]);
         for k in 18..21 {
             assert!(initial.cov().row(k).iter().all(|&v| v == 0.0));
@@ -69,7 +69,7 @@ fn features_follow_the_gait_and_leave_the_physics_unchanged() {
 #[test]
 fn a_step_reads_only_the_physical_state() {
     let (_, with) = tasks(&[]);
-    let dynamics = with.dynamics(Split::Train, 0).unwrap();
+    let dynamics = with.dynamics(Split::Train, 0).expect("dynamics");
     let demo = common::demo(&with, 0, 120);
     let us = common::actions(7, 3, 6, 20.0);
     for t in [0, 60, 119] {
@@ -78,15 +78,19 @@ fn a_step_reads_only_the_physical_state() {
         garbled[19] = 7.0;
         garbled[20] = -3.0;
         for u in &us {
-            let a = dynamics.step(t, &demo.x[t], u).unwrap();
-            let b = dynamics.step(t, &garbled, u).unwrap();
+            let a = dynamics.step(t, &demo.x[t], u).expect("step");
+            let b = dynamics.step(t, &garbled, u).expect("step");
             assert_eq!(a, b, "t = {t}");
-            assert_eq!(a, dynamics.step_in_new_world(t, &garbled, u).unwrap(), "t = {t}");
+            assert_eq!(
+                a,
+                dynamics.step_in_new_world(t, &garbled, u).expect("step in new world"),
+                "t = {t}"
+            );
         }
     }
     // A state of the physical length is refused, naming its length.
     let short = DVector::from_column_slice(&demo.x[0].as_slice()[..18]);
-    let err = dynamics.try_step(0, &short, &us[0]).unwrap_err().to_string();
+    let err = dynamics.try_step(0, &short, &us[0]).expect_err("try step is refused").to_string();
     assert!(err.contains("21") && err.contains("18"), "{err}");
 }
 
@@ -95,7 +99,8 @@ fn cost_success_and_render_read_the_physical_part() {
     let (plain, with) = tasks(&[]);
     let demo_plain = common::demo(&plain, 0, HORIZON);
     let demo_with = common::demo(&with, 0, HORIZON);
-    let (cp, cw) = (plain.cost(Split::Train, 0).unwrap(), with.cost(Split::Train, 0).unwrap());
+    let (cp, cw) =
+        (plain.cost(Split::Train, 0).expect("cost"), with.cost(Split::Train, 0).expect("cost"));
     assert_eq!(cw.state_dim(), 21);
     for t in [0, 100, 299] {
         let (xp, xw, u) = (&demo_plain.x[t], &demo_with.x[t], &demo_plain.u[t]);
@@ -108,13 +113,13 @@ fn cost_success_and_render_read_the_physical_part() {
         assert!(dw.l_xx.columns(18, 3).iter().all(|&v| v == 0.0));
         assert_eq!(dp.l_uu, dw.l_uu);
     }
-    let rp = plain.success(Split::Train, 0, &demo_plain.x, &demo_plain.u).unwrap();
-    let rw = with.success(Split::Train, 0, &demo_with.x, &demo_with.u).unwrap();
+    let rp = plain.success(Split::Train, 0, &demo_plain.x, &demo_plain.u).expect("success");
+    let rw = with.success(Split::Train, 0, &demo_with.x, &demo_with.u).expect("success");
     assert_eq!(rp, rw);
     assert!(!rw.fell, "{rw:?}");
     // A rollout of the wrong length for the task is still refused.
     assert!(with.success(Split::Train, 0, &demo_plain.x, &demo_plain.u).is_err());
-    let terrain = with.dynamics(Split::Train, 0).unwrap().terrain().clone();
+    let terrain = with.dynamics(Split::Train, 0).expect("dynamics").terrain().clone();
     let options = render::RenderOptions::default();
     let drawn = |xs: &[DVector<f64>]| {
         render::svg_still(with.model(), &terrain, &[xs], &options).expect("still renders")
