@@ -97,41 +97,29 @@ impl Cgps {
         policy_inputs: Vec<usize>,
     ) -> Result<Self> {
         config.validate()?;
-        let Some(first) = initial_q.first() else {
-            return Err(CoreError::Empty { what: "initial trajectory distributions".into() });
-        };
-        let horizon = first.horizon();
-        for (i, q) in initial_q.iter().enumerate() {
-            if q.state_dim() != state_dim || q.action_dim() != action_dim || q.horizon() != horizon
-            {
-                return Err(CoreError::DimensionMismatch {
-                    what: format!("initial_q[{i}]"),
-                    expected: format!("T = {horizon}, n = {state_dim}, m = {action_dim}"),
-                    got: format!(
-                        "T = {}, n = {}, m = {}",
-                        q.horizon(),
-                        q.state_dim(),
-                        q.action_dim()
-                    ),
-                });
-            }
-        }
-        let mut init_rng = rng::stream(config.seed, 0, 0, StreamPurpose::PolicyInit);
-        let policy = GaussianMlpPolicy::new(
-            &config.policy,
-            state_dim,
-            action_dim,
-            policy_inputs,
-            &mut init_rng,
-        )?;
-        let duals = Duals::new(initial_q.len(), horizon, &config.duals)?;
+        let horizon = check_initial(&initial_q, state_dim, action_dim)?;
+        let policy = fresh_policy(&config, state_dim, action_dim, policy_inputs)?;
+        Self::assemble(config, initial_q, state_dim, action_dim, horizon, policy)
+    }
+
+    /// A run at iteration 0 with checked q_i of horizon `horizon` and this policy (not yet
+    /// fitted).
+    fn assemble(
+        config: CgpsConfig,
+        q: Vec<TrajectoryDistribution>,
+        state_dim: usize,
+        action_dim: usize,
+        horizon: usize,
+        policy: GaussianMlpPolicy,
+    ) -> Result<Self> {
+        let duals = Duals::new(q.len(), horizon, &config.duals)?;
         Ok(Self {
             config,
             state_dim,
             action_dim,
             horizon,
             iteration: 0,
-            q: initial_q,
+            q,
             policy,
             policy_fitted: false,
             duals,
@@ -554,4 +542,37 @@ fn states_per_step(r: &TrajectoryResult) -> std::borrow::Cow<'_, [DMatrix<f64>]>
             .map(|t| DMatrix::from_fn(n, r.rollouts.len(), |i, j| r.rollouts[j].states[t][i]))
             .collect(),
     )
+}
+
+/// The horizon of the initial q_i, once every one has it and the given dimensions.
+fn check_initial(
+    q: &[TrajectoryDistribution],
+    state_dim: usize,
+    action_dim: usize,
+) -> Result<usize> {
+    let Some(first) = q.first() else {
+        return Err(CoreError::Empty { what: "initial trajectory distributions".into() });
+    };
+    let horizon = first.horizon();
+    for (i, q) in q.iter().enumerate() {
+        if q.state_dim() != state_dim || q.action_dim() != action_dim || q.horizon() != horizon {
+            return Err(CoreError::DimensionMismatch {
+                what: format!("initial_q[{i}]"),
+                expected: format!("T = {horizon}, n = {state_dim}, m = {action_dim}"),
+                got: format!("T = {}, n = {}, m = {}", q.horizon(), q.state_dim(), q.action_dim()),
+            });
+        }
+    }
+    Ok(horizon)
+}
+
+/// The run's initial policy: fresh weights from the seed's policy stream.
+fn fresh_policy(
+    config: &CgpsConfig,
+    state_dim: usize,
+    action_dim: usize,
+    policy_inputs: Vec<usize>,
+) -> Result<GaussianMlpPolicy> {
+    let mut init_rng = rng::stream(config.seed, 0, 0, StreamPurpose::PolicyInit);
+    GaussianMlpPolicy::new(&config.policy, state_dim, action_dim, policy_inputs, &mut init_rng)
 }

@@ -8,7 +8,6 @@ use crate::error::{CoreError, Result};
 use crate::fit::{self, FitData, FitParams, FitReport};
 use crate::policy::GaussianMlpPolicy;
 use crate::problem::{Problem, Split};
-use crate::rng::{self, StreamPurpose};
 use crate::trajopt::{TrajOptParams, policy_distribution};
 
 impl Cgps {
@@ -25,14 +24,11 @@ impl Cgps {
     ) -> Result<(Self, FitReport)> {
         config.validate()?;
         let (n, m, horizon) = (problem.state_dim(), problem.action_dim(), problem.horizon());
-        let mut init_rng = rng::stream(config.seed, 0, 0, StreamPurpose::PolicyInit);
-        let mut policy =
-            GaussianMlpPolicy::new(&config.policy, n, m, policy_inputs, &mut init_rng)?;
+        let mut policy = super::fresh_policy(&config, n, m, policy_inputs)?;
         let report = fit::fit_policy(&mut policy, data, params)?;
         let q = follow(problem, &policy, horizon, &config.traj_opt)?;
-        let inputs = policy.input_indices().to_vec();
-        let mut cgps = Self::new(config, q, n, m, inputs)?;
-        cgps.policy = policy;
+        let horizon = super::check_initial(&q, n, m)?;
+        let mut cgps = Self::assemble(config, q, n, m, horizon, policy)?;
         cgps.policy_fitted = true;
         Ok((cgps, report))
     }
