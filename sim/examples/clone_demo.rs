@@ -27,7 +27,7 @@
 //! It prints the least rms torque any network of 1..m − 1 hidden units leaves unexplained on the
 //! demonstration (its actions lie in a fixed affine subspace of that dimension). Each round
 //! also prints the rms torque left unexplained per output, and a fall's first step
-//! (torso below 0.8 m or tilted beyond 0.8 rad).
+//! (the torso below the success test's height or tilted beyond its angle).
 use cgps_core::fit::{FitData, FitGroup, FitParams, fit_policy};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
@@ -52,6 +52,7 @@ fn main() {
     let iters: u64 = env("FIT_ITERS", 300);
     let m = task.model().action_dim();
     let conditions = spec.train.len();
+    let limits = DVector::from_iterator(m, task.model().joints.iter().map(|j| j.torque_limit));
 
     let mut states: Vec<DVector<f64>> = vec![];
     let mut labels: Vec<DVector<f64>> = vec![];
@@ -64,24 +65,17 @@ fn main() {
     // PROJECT = k: the controller's torques (scaled by the torque limits) are projected onto
     // the k-dimensional affine subspace that best fits its own rollouts' torques.
     let project: usize = env("PROJECT", 0);
-    if project > 0 {
+    let projection = (project > 0).then(|| {
         let mut us = vec![];
         for i in 0..conditions {
             us.extend(
                 demo::demo_rollout(&task, Split::Train, i, horizon).expect("demonstration").u,
             );
         }
-        let scale = if env("UNSCALED", 0) == 1 {
-            DVector::from_element(m, 1.0)
-        } else {
-            DVector::from_vec(vec![150.0, 150.0, 60.0, 150.0, 150.0, 60.0])
-        };
+        let scale =
+            if env("UNSCALED", 0) == 1 { DVector::from_element(m, 1.0) } else { limits.clone() };
         let scaled: Vec<DVector<f64>> = us.iter().map(|u| u.component_div(&scale)).collect();
-        let mean = scaled.iter().fold(DVector::zeros(m), |a, u| a + u) / scaled.len() as f64;
-        let mut cov = DMatrix::zeros(m, m);
-        for u in &scaled {
-            cov += (u - &mean) * (u - &mean).transpose();
-        }
+        let (mean, cov, _) = torque_moments(&scaled);
         let eig = cov.symmetric_eigen();
         let mut order: Vec<usize> = (0..m).collect();
         order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
@@ -92,8 +86,9 @@ fn main() {
         let basis = DMatrix::from_fn(m, project, |r, c| eig.eigenvectors[(r, order[c])]);
         let dropped = eig.eigenvectors.column(order[m - 1]).transpose();
         println!("dropped direction {dropped:.2} (variance {:.3e})", eig.eigenvalues[order[m - 1]]);
-        let _ = PROJECTION.set((mean, basis, scale));
-    }
+        (mean, basis, scale)
+    });
+    let _ = CHANGES.set(Changes { passive: env("PASSIVE", 0), projection });
     for i in 0..conditions {
         let r = {
             let dynamics = task.dynamics(Split::Train, i).expect("training condition");
@@ -161,15 +156,8 @@ fn main() {
     // subspace, so on the demonstration it leaves at least the torque variance outside the best
     // such subspace (the smallest m − h eigenvalues of the torques' covariance) unexplained.
     {
-        let count = demo_pairs.len() as f64;
-        let mean = demo_pairs.iter().fold(DVector::zeros(m), |a, (_, u)| a + u) / count;
-        let mut cov = DMatrix::zeros(m, m);
-        let mut norm = 0.0;
-        for (_, u) in &demo_pairs {
-            let d = u - &mean;
-            cov += &d * d.transpose();
-            norm += u.norm_squared();
-        }
+        let us: Vec<DVector<f64>> = demo_pairs.iter().map(|(_, u)| u.clone()).collect();
+        let (_, cov, norm) = torque_moments(&us);
         let mut eig: Vec<f64> = cov.symmetric_eigen().eigenvalues.iter().copied().collect();
         eig.sort_by(f64::total_cmp);
         let bounds: Vec<String> = (1..m)
@@ -184,7 +172,11 @@ fn main() {
     let mut rng = stream(env("SEED", 1), 0, 0, StreamPurpose::PolicyInit);
     let mut policy =
         GaussianMlpPolicy::new(&config, aug_n, m, (1..aug_n).collect(), &mut rng).expect("policy");
-    let limits = DVector::from_vec(vec![150.0, 150.0, 60.0, 150.0, 150.0, 60.0]);
+    // The success test's bounds on the torso: DAGGER labels only upright states.
+    let bounds = &spec.success;
+    let upright = |terrain: &Terrain, x: &DVector<f64>| {
+        x[1] - terrain.height(x[0]) >= bounds.min_height && x[2].abs() <= bounds.max_torso_angle
+    };
     let a_inv = DMatrix::from_diagonal(&limits.map(|l| 1.0 / (l * l)));
     let params = FitParams { max_iterations: iters, ..FitParams::default() };
     for round in 0..rounds {
@@ -227,8 +219,7 @@ fn main() {
                 let xa = augment(&x, mode, task.model(), &g, &terrain);
                 let u = mirror(policy.mean(&xa), flip);
                 let label = mirror(act(&mut g, &x), flip);
-                let upright = x[1] - dynamics.terrain().height(x[0]) > 0.8 && x[2].abs() < 0.8;
-                if upright {
+                if upright(dynamics.terrain(), &x) {
                     states.push(xa);
                     labels.push(label);
                 }
@@ -241,9 +232,7 @@ fn main() {
                     }
                 }
             }
-            let fall_step = xs
-                .iter()
-                .position(|x| x[1] - dynamics.terrain().height(x[0]) < 0.8 || x[2].abs() > 0.8);
+            let fall_step = xs.iter().position(|x| !upright(dynamics.terrain(), x));
             let verdict = match task.success(Split::Train, i, &xs, &us) {
                 Ok(r) => format!(
                     " {}{:.2}m/s",
@@ -262,18 +251,27 @@ fn main() {
     }
 }
 
+/// How `act` changes the controller's torques: `PASSIVE` and `PROJECT`'s affine subspace (mean,
+/// orthonormal basis and scale of the torques).
+struct Changes {
+    passive: usize,
+    projection: Option<(DVector<f64>, DMatrix<f64>, DVector<f64>)>,
+}
+
+static CHANGES: std::sync::OnceLock<Changes> = std::sync::OnceLock::new();
+
 /// The controller's torques, with `PASSIVE` = 1 the swing ankle's and 2 the stance ankle's
-/// set to zero.
+/// set to zero, then projected onto `PROJECT`'s subspace.
 fn act(g: &mut demo::Simbicon, x: &DVector<f64>) -> DVector<f64> {
-    let passive: usize = env("PASSIVE", 0);
     let stance = g.gait(x).stance;
     let mut u = g.action(x);
-    match passive {
+    let Some(changes) = CHANGES.get() else { return u };
+    match changes.passive {
         1 => u[2 + 3 * (1 - stance)] = 0.0,
         2 => u[2 + 3 * stance] = 0.0,
         _ => {}
     }
-    match PROJECTION.get() {
+    match &changes.projection {
         Some((mean, basis, scale)) => {
             let z = u.component_div(scale) - mean;
             (mean + basis * (basis.transpose() * z)).component_mul(scale)
@@ -282,9 +280,17 @@ fn act(g: &mut demo::Simbicon, x: &DVector<f64>) -> DVector<f64> {
     }
 }
 
-/// `PROJECT`'s affine subspace: mean, orthonormal basis and scale of the torques.
-static PROJECTION: std::sync::OnceLock<(DVector<f64>, DMatrix<f64>, DVector<f64>)> =
-    std::sync::OnceLock::new();
+/// The mean and covariance (summed, not divided) of a set of torques, and their summed squared
+/// norm.
+fn torque_moments(us: &[DVector<f64>]) -> (DVector<f64>, DMatrix<f64>, f64) {
+    let m = us[0].len();
+    let mean = us.iter().fold(DVector::zeros(m), |a, u| a + u) / us.len() as f64;
+    let mut cov = DMatrix::zeros(m, m);
+    for u in us {
+        cov += (u - &mean) * (u - &mean).transpose();
+    }
+    (mean, cov, us.iter().map(|u| u.norm_squared()).sum())
+}
 
 /// The torques with the legs swapped if `flip`.
 fn mirror(mut u: DVector<f64>, flip: bool) -> DVector<f64> {
