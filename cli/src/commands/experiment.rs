@@ -418,6 +418,11 @@ fn results_page(args: &Args, table: &[(String, PathBuf, Vec<Outcome>)]) -> Strin
                     "- {}: last iteration {:.2} s = jobs {:.2} s (trajectory optimization {:.2} s of job time, of which linearization {:.2} s) + fit {:.2} s + duals {:.2} s + evaluation and overhead {:.2} s\n",
                     o.method.name(), t.total, t.jobs_wall, t.traj_opt, t.linearize, t.fit, t.duals, t.evaluate
                 ));
+                let iterations: f64 = o.records.iter().map(|r| r.timings.total).sum();
+                md.push_str(&format!(
+                    "- {}: wall time {:.1} s = {} iterations {:.1} s + outside them {:.1} s (the start: initial trajectories or the demonstration fit, and the workers; the final outputs)\n",
+                    o.method.name(), o.seconds, o.records.len(), iterations, (o.seconds - iterations).max(0.0)
+                ));
             }
         }
         md.push('\n');
