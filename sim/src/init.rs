@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::demo::{DemoPolicyParams, demo_rollout};
 use crate::error::{Result, invalid};
 use crate::spec::RobotSpec;
+use crate::subspace::{ActionSubspace, PenalizedCost, SubspaceParams, track_in_subspace};
 use crate::task::Task;
 
 /// Settings of the initialization.
@@ -49,6 +50,10 @@ pub struct InitParams {
     /// (`crate::demo::demo_policy_data`). Default none: the first fit starts from random
     /// weights.
     pub demo_policy: Option<DemoPolicyParams>,
+    /// Walker: keep the initial trajectories' torques in the affine subspace of this dimension
+    /// that best fits the demonstration's ([`crate::subspace`]): what a policy with fewer hidden
+    /// units than torques can reproduce. Default none.
+    pub action_subspace: Option<SubspaceParams>,
 }
 
 impl Default for InitParams {
@@ -61,6 +66,7 @@ impl Default for InitParams {
             tracking_state_weight: 1.0,
             tracking_action_weight: 1e-3,
             demo_policy: None,
+            action_subspace: None,
         }
     }
 }
@@ -208,17 +214,63 @@ impl Task {
                     w_x: params.tracking_state_weight,
                     w_u: params.tracking_action_weight,
                 };
-                let solution = ilqg::optimize(dynamics, &tracking, x0, &demo.u, &params.ilqg)?;
-                let q = trajopt::max_entropy_distribution(
-                    dynamics,
-                    &tracking,
-                    initial,
-                    &solution.x,
-                    &solution.u,
-                    &params.traj_opt,
-                )?;
+                let (solution, q) = match &params.action_subspace {
+                    None => {
+                        let solution =
+                            ilqg::optimize(dynamics, &tracking, x0, &demo.u, &params.ilqg)?;
+                        let q = trajopt::max_entropy_distribution(
+                            dynamics,
+                            &tracking,
+                            initial,
+                            &solution.x,
+                            &solution.u,
+                            &params.traj_opt,
+                        )?;
+                        (solution, q)
+                    }
+                    Some(sub) => {
+                        let subspace = self.demo_subspace(sub.dimension)?;
+                        let solution = track_in_subspace(
+                            dynamics,
+                            &tracking,
+                            x0,
+                            &demo.u,
+                            &subspace,
+                            &sub.penalty_weights,
+                            &params.ilqg,
+                        )?;
+                        // q's covariance from the last stage's cost: its actions spread little
+                        // outside the subspace (by about 1/(2w) in scaled torque²).
+                        let weight = sub.penalty_weights.last().copied().unwrap_or(1e4);
+                        let penalized =
+                            PenalizedCost { base: &tracking, subspace: &subspace, weight };
+                        let q = trajopt::max_entropy_distribution(
+                            dynamics,
+                            &penalized,
+                            initial,
+                            &solution.x,
+                            &solution.u,
+                            &params.traj_opt,
+                        )?;
+                        (solution, q)
+                    }
+                };
                 Ok(InitialTrajectory { q, solution, demo_x: demo.x })
             }
         }
+    }
+
+    /// The affine subspace of `dimension` that best fits the demonstration's torques, scaled by
+    /// the torque limits, over every training condition's rollout.
+    pub fn demo_subspace(&self, dimension: usize) -> Result<ActionSubspace> {
+        let horizon = self.spec().horizon();
+        let mut torques = vec![];
+        for i in 0..self.spec().train.len() {
+            torques.extend(demo_rollout(self, Split::Train, i, horizon)?.u);
+        }
+        let model = self.model();
+        let limits =
+            DVector::from_iterator(model.action_dim(), model.joints.iter().map(|j| j.torque_limit));
+        ActionSubspace::fit(&torques, &limits, dimension)
     }
 }

@@ -225,6 +225,9 @@ impl TaskSpec {
             if self.init.demo_policy.is_some() {
                 return Err(invalid("init.demo_policy", "the swimmer has no demonstration"));
             }
+            if self.init.action_subspace.is_some() {
+                return Err(invalid("init.action_subspace", "the swimmer has no demonstration"));
+            }
         }
         if self.train.is_empty() {
             return Err(invalid("train", "needs at least one training condition"));
@@ -278,6 +281,10 @@ impl TaskSpec {
         }
         self.demo.validate()?;
         self.init.validate()?;
+        if let (Some(sub), RobotSpec::Walker(_)) = (&self.init.action_subspace, &self.robot) {
+            // The walker's six joint torques.
+            sub.validate(6)?;
+        }
         Ok(())
     }
 }

@@ -54,3 +54,37 @@ pub fn hash_states(xs: &[DVector<f64>]) -> u64 {
     }
     h
 }
+
+/// Checks `cost`'s derivatives at (x, u) (t = 3) against central finite differences.
+pub fn check_cost_derivatives(cost: &dyn cgps_core::Cost, x: &DVector<f64>, u: &DVector<f64>) {
+    let (n, m) = (x.len(), u.len());
+    let d: cgps_core::CostDerivatives = cost.derivatives(3, x, u);
+    assert!((d.l - cost.value(3, x, u)).abs() < 1e-12);
+    let h = 1e-5;
+    let z: DVector<f64> = DVector::from_iterator(n + m, x.iter().chain(u.iter()).copied());
+    let split = |z: &DVector<f64>| (z.rows(0, n).into_owned(), z.rows(n, m).into_owned());
+    let grad = |z: &DVector<f64>| {
+        let (x, u) = split(z);
+        let d = cost.derivatives(3, &x, &u);
+        DVector::from_iterator(n + m, d.l_x.iter().chain(d.l_u.iter()).copied())
+    };
+    let mut fd_grad = DVector::zeros(n + m);
+    let mut fd_hess = nalgebra::DMatrix::zeros(n + m, n + m);
+    for i in 0..n + m {
+        let (mut zp, mut zm) = (z.clone(), z.clone());
+        zp[i] += h;
+        zm[i] -= h;
+        let ((xp, up), (xm, um)) = (split(&zp), split(&zm));
+        fd_grad[i] = (cost.value(3, &xp, &up) - cost.value(3, &xm, &um)) / (2.0 * h);
+        fd_hess.set_column(i, &((grad(&zp) - grad(&zm)) / (2.0 * h)));
+    }
+    let g = grad(&z);
+    let mut hess = nalgebra::DMatrix::zeros(n + m, n + m);
+    hess.view_mut((0, 0), (n, n)).copy_from(&d.l_xx);
+    hess.view_mut((n, n), (m, m)).copy_from(&d.l_uu);
+    hess.view_mut((n, 0), (m, n)).copy_from(&d.l_ux);
+    hess.view_mut((0, n), (n, m)).copy_from(&d.l_ux.transpose());
+    assert!((&g - &fd_grad).amax() < 1e-6 * (1.0 + g.amax()), "gradient: {g} vs {fd_grad}");
+    assert!((&hess - &fd_hess).amax() < 1e-6 * (1.0 + hess.amax()), "hessian differs");
+    assert!((&hess - hess.transpose()).amax() < 1e-12);
+}
