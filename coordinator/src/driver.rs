@@ -103,8 +103,22 @@ async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, Coordi
     blocking(move || {
         let task_error = |e: cgps_sim::SimError| CoordinatorError::Task(e.to_string());
         let (n, m, inputs) = (task.state_dim(), task.action_dim(), task.policy_inputs());
+        let initial_trajectories = || {
+            let count = task.spec().train.len();
+            task.initial_trajectories_with(|i, init, seconds| {
+                tracing::info!(
+                    condition = i,
+                    of = count,
+                    ddp_cost = init.solution.cost,
+                    ddp_iterations = init.solution.iterations,
+                    seconds,
+                    "initial trajectory optimized"
+                );
+            })
+            .map_err(task_error)
+        };
         let Some(p) = &task.spec().init.demo_policy else {
-            let initial = task.initial_trajectories().map_err(task_error)?;
+            let initial = initial_trajectories()?;
             return Ok(Cgps::new(config, initial, n, m, inputs)?);
         };
         let data = cgps_sim::demo::demo_policy_data(&task, p).map_err(task_error)?;
@@ -113,7 +127,7 @@ async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, Coordi
             // The q_i follow the fitted policy, so the demonstration's tracked q_i are not needed.
             Cgps::from_fitted_policy(config, &*task, inputs, &data, &params)?
         } else {
-            let initial = task.initial_trajectories().map_err(task_error)?;
+            let initial = initial_trajectories()?;
             let mut cgps = Cgps::new(config, initial, n, m, inputs)?;
             let report = cgps.pretrain_policy(&data, &params)?;
             (cgps, report)

@@ -18,6 +18,7 @@ use cgps_core::ilqg::{self, IlqgParams, IlqgSolution};
 use cgps_core::trajopt::{self, TrajOptParams};
 use cgps_core::{Cost, CostDerivatives, Split, TrajectoryDistribution};
 use nalgebra::DVector;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::demo::{DemoPolicyParams, demo_rollout};
@@ -166,9 +167,29 @@ pub struct InitialTrajectory {
 }
 
 impl Task {
-    /// q_i(τ) for every training condition, in order.
+    /// q_i(τ) for every training condition, in order. The conditions are optimized in
+    /// parallel; each is independent of the others, so the result does not depend on the
+    /// number of threads.
     pub fn initial_trajectories(&self) -> Result<Vec<TrajectoryDistribution>> {
-        (0..self.spec().train.len()).map(|i| Ok(self.initial_trajectory(i)?.q)).collect()
+        self.initial_trajectories_with(|_, _, _| {})
+    }
+
+    /// [`Task::initial_trajectories`], calling `done(i, init, seconds)` as each condition
+    /// finishes (from the thread that optimized it, in no fixed order): the walker's tracking
+    /// takes minutes, and this lets the caller show progress.
+    pub fn initial_trajectories_with(
+        &self,
+        done: impl Fn(usize, &InitialTrajectory, f64) + Sync,
+    ) -> Result<Vec<TrajectoryDistribution>> {
+        (0..self.spec().train.len())
+            .into_par_iter()
+            .map(|i| {
+                let start = std::time::Instant::now();
+                let init = self.initial_trajectory(i)?;
+                done(i, &init, start.elapsed().as_secs_f64());
+                Ok(init.q)
+            })
+            .collect()
     }
 
     /// The initialization of training condition `i` (see the module documentation).
@@ -236,12 +257,13 @@ impl Task {
                             x0,
                             &demo.u,
                             &subspace,
-                            &sub.penalty_weights,
+                            sub,
                             &params.ilqg,
                         )?;
                         // q's covariance from the last stage's cost: its actions spread little
-                        // outside the subspace (by about 1/(2w) in scaled torque²).
-                        let weight = sub.penalty_weights.last().copied().unwrap_or(1e4);
+                        // outside the subspace (by about 1/(2w) in scaled torque²). The spec's
+                        // check keeps at least one weight.
+                        let weight = sub.penalty_weights.iter().copied().fold(0.0, f64::max);
                         let penalized =
                             PenalizedCost { base: &tracking, subspace: &subspace, weight };
                         let q = trajopt::max_entropy_distribution(

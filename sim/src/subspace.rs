@@ -33,6 +33,15 @@ pub struct SubspaceParams {
     /// enough to the last one's gait that DDP keeps it walking.
     #[serde(default = "default_weights")]
     pub penalty_weights: Vec<f64>,
+    /// Finish with DDP restricted to the subspace exactly (default). If false, the last
+    /// penalty stage's trajectory is the result: its torques leave the subspace by about
+    /// 1/(2w) in scaled torque² per step.
+    #[serde(default = "default_exact")]
+    pub exact: bool,
+}
+
+fn default_exact() -> bool {
+    true
 }
 
 fn default_weights() -> Vec<f64> {
@@ -50,6 +59,12 @@ impl SubspaceParams {
                     m - 1,
                     self.dimension
                 ),
+            ));
+        }
+        if self.penalty_weights.is_empty() {
+            return Err(invalid(
+                "init.action_subspace.penalty_weights",
+                "needs at least one weight",
             ));
         }
         if self.penalty_weights.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
@@ -247,33 +262,29 @@ impl Cost for ReducedCost<'_> {
 }
 
 /// DDP on `cost` from the open-loop rollout of `u_init`, with the torques driven into
-/// `subspace`: one stage per weight of `weights` on the [`PenalizedCost`] (each from the last
-/// stage's actions), then DDP on the [`ReducedDynamics`], started from the last stage's
-/// tracking controller with its torques projected, in closed loop. The solution is in full
-/// torques: u_t = c + B v_t, K_t = B K_v,t, k_t = B k_v,t (every action of it lies in the
-/// subspace).
+/// `subspace`: one stage per weight of `settings.penalty_weights` on the [`PenalizedCost`]
+/// (each from the last stage's actions), then, if `settings.exact`, DDP on the
+/// [`ReducedDynamics`] ([`restrict`]). The exact solution is in full torques: u_t = c + B v_t,
+/// K_t = B K_v,t, k_t = B k_v,t (every action of it lies in the subspace).
 pub fn track_in_subspace(
     dynamics: &dyn Dynamics,
     cost: &dyn Cost,
     x0: &DVector<f64>,
     u_init: &[DVector<f64>],
     subspace: &ActionSubspace,
-    weights: &[f64],
+    settings: &SubspaceParams,
     params: &IlqgParams,
 ) -> Result<IlqgSolution> {
     let mut stage: Option<IlqgSolution> = None;
-    for &weight in weights {
+    for &weight in &settings.penalty_weights {
         let penalized = PenalizedCost { base: cost, subspace, weight };
         let start = stage.as_ref().map_or(u_init, |s| &s.u);
         stage = Some(ilqg::optimize(dynamics, &penalized, x0, start, params)?);
     }
-    match &stage {
-        Some(s) => restrict(dynamics, cost, x0, subspace, s, params),
-        None => {
-            let v_init: Vec<DVector<f64>> =
-                u_init.iter().map(|u| subspace.coordinates_of(u)).collect();
-            restricted_ddp(dynamics, cost, x0, subspace, &v_init, params)
-        }
+    match stage {
+        None => Err(invalid("init.action_subspace.penalty_weights", "needs at least one weight")),
+        Some(s) if !settings.exact => Ok(s),
+        Some(s) => restrict(dynamics, cost, x0, subspace, &s, params),
     }
 }
 
@@ -289,20 +300,9 @@ pub fn restrict(
     params: &IlqgParams,
 ) -> Result<IlqgSolution> {
     let (_, v_init) = projected_tracking(dynamics, subspace, stage, x0)?;
-    restricted_ddp(dynamics, cost, x0, subspace, &v_init, params)
-}
-
-fn restricted_ddp(
-    dynamics: &dyn Dynamics,
-    cost: &dyn Cost,
-    x0: &DVector<f64>,
-    subspace: &ActionSubspace,
-    v_init: &[DVector<f64>],
-    params: &IlqgParams,
-) -> Result<IlqgSolution> {
     let reduced = ReducedDynamics { inner: dynamics, subspace };
     let reduced_cost = ReducedCost { inner: cost, subspace };
-    let sol = ilqg::optimize(&reduced, &reduced_cost, x0, v_init, params)?;
+    let sol = ilqg::optimize(&reduced, &reduced_cost, x0, &v_init, params)?;
     let b = &subspace.basis;
     Ok(IlqgSolution {
         u: sol.u.iter().map(|v| subspace.action(v)).collect(),

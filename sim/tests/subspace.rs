@@ -74,13 +74,17 @@ fn bad_subspaces_are_refused() {
     assert!(ActionSubspace::fit(&torques, &bad, 2).is_err());
     let short = vec![DVector::zeros(2); 4];
     assert!(ActionSubspace::fit(&short, &limits, 1).is_err());
-    let params =
-        |dimension, weights: Vec<f64>| SubspaceParams { dimension, penalty_weights: weights };
+    let params = |dimension, weights: Vec<f64>| SubspaceParams {
+        dimension,
+        penalty_weights: weights,
+        exact: true,
+    };
     assert!(params(5, vec![10.0]).validate(6).is_ok());
     assert!(params(6, vec![10.0]).validate(6).is_err());
     assert!(params(0, vec![10.0]).validate(6).is_err());
     assert!(params(5, vec![-1.0]).validate(6).is_err());
     assert!(params(5, vec![f64::NAN]).validate(6).is_err());
+    assert!(params(5, vec![]).validate(6).is_err());
     // Through the task spec: the walker has six torques, the swimmer no demonstration.
     let walker = r#"
         [robot]
@@ -234,7 +238,9 @@ fn restricted_ddp_finds_the_exact_minimizer_of_a_linear_quadratic_problem() {
     let x0 = DVector::from_vec(vec![1.0, -0.5]);
     let u_init = vec![DVector::from_vec(vec![0.3, 0.1, -0.2]); horizon];
     let params = IlqgParams { tolerance: 1e-12, ..IlqgParams::default() };
-    let sol = track_in_subspace(&Linear, &cost, &x0, &u_init, &sub, &[10.0, 1000.0], &params)
+    let settings =
+        SubspaceParams { dimension: 2, penalty_weights: vec![10.0, 1000.0], exact: true };
+    let sol = track_in_subspace(&Linear, &cost, &x0, &u_init, &sub, &settings, &params)
         .expect("restricted DDP");
     // Every action lies in the subspace, and the gains map into it too.
     for (u, k) in sol.u.iter().zip(&sol.big_k) {
