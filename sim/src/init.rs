@@ -235,48 +235,41 @@ impl Task {
                     w_x: params.tracking_state_weight,
                     w_u: params.tracking_action_weight,
                 };
-                let (solution, q) = match &params.action_subspace {
-                    None => {
-                        let solution =
-                            ilqg::optimize(dynamics, &tracking, x0, &demo.u, &params.ilqg)?;
-                        let q = trajopt::max_entropy_distribution(
-                            dynamics,
-                            &tracking,
-                            initial,
-                            &solution.x,
-                            &solution.u,
-                            &params.traj_opt,
-                        )?;
-                        (solution, q)
-                    }
-                    Some(sub) => {
-                        let subspace = self.demo_subspace(sub.dimension)?;
+                let subspace = match &params.action_subspace {
+                    Some(sub) => Some((sub, self.demo_subspace(sub.dimension)?)),
+                    None => None,
+                };
+                let (solution, penalized) = match &subspace {
+                    None => (ilqg::optimize(dynamics, &tracking, x0, &demo.u, &params.ilqg)?, None),
+                    Some((sub, subspace)) => {
                         let solution = track_in_subspace(
                             dynamics,
                             &tracking,
                             x0,
                             &demo.u,
-                            &subspace,
+                            subspace,
                             sub,
                             &params.ilqg,
                         )?;
-                        // q's covariance from the last stage's cost: its actions spread little
-                        // outside the subspace (by about 1/(2w) in scaled torque²). The spec's
-                        // check keeps at least one weight.
+                        // q's covariance from the largest weight's cost (the last stage's, as
+                        // the weights rise): its actions spread little outside the subspace
+                        // (about 1/(2w) in scaled torque²). The spec's check keeps a weight.
                         let weight = sub.penalty_weights.iter().copied().fold(0.0, f64::max);
-                        let penalized =
-                            PenalizedCost { base: &tracking, subspace: &subspace, weight };
-                        let q = trajopt::max_entropy_distribution(
-                            dynamics,
-                            &penalized,
-                            initial,
-                            &solution.x,
-                            &solution.u,
-                            &params.traj_opt,
-                        )?;
-                        (solution, q)
+                        (solution, Some(PenalizedCost { base: &tracking, subspace, weight }))
                     }
                 };
+                let q_cost: &dyn Cost = match &penalized {
+                    Some(p) => p,
+                    None => &tracking,
+                };
+                let q = trajopt::max_entropy_distribution(
+                    dynamics,
+                    q_cost,
+                    initial,
+                    &solution.x,
+                    &solution.u,
+                    &params.traj_opt,
+                )?;
                 Ok(InitialTrajectory { q, solution, demo_x: demo.x })
             }
         }
