@@ -93,9 +93,9 @@ fn main() {
             stage = Some(sol);
         }
         let Some(stage) = &stage else { return };
-        let (x, v) = projected_tracking(dynamics, &sub, stage, &x0).expect("projected rollout");
-        let u: Vec<_> = v.iter().map(|v| sub.action(v)).collect();
-        report(i, "projected tracking", &x, &u, String::new());
+        let rollout = projected_tracking(dynamics, &sub, stage, &x0).expect("projected rollout");
+        let u: Vec<_> = rollout.v.iter().map(|v| sub.action(v)).collect();
+        report(i, "projected tracking", &rollout.x, &u, String::new());
         match restrict(dynamics, &tracking, &x0, &sub, stage, &params) {
             Ok(sol) => report(i, "restricted", &sol.x, &sol.u, iterations(&sol)),
             Err(e) => println!("condition {i} restricted: {e}"),

@@ -10,9 +10,12 @@
 //!    demonstration's torques over every training condition, with each torque scaled by its
 //!    limit (the principal directions of the scaled torques).
 //! 2. [`track_in_subspace`]: DDP on the tracking cost plus w ‖torque outside the subspace‖²
-//!    (scaled), with w raised stage by stage and each stage started from the last, then DDP
-//!    with the actions restricted to the subspace exactly, started from the last stage's
-//!    tracking controller projected onto it.
+//!    (scaled), with w raised stage by stage and each stage started from the last, then (with
+//!    `exact`, the default) DDP with the actions restricted to the subspace exactly, started
+//!    from the last stage's tracking controller projected onto it.
+//!
+//! On the walker this keeps a gait near the subspace, but the exact restriction is fragile
+//! (docs/sim.md has the figures).
 
 use cgps_core::ilqg::{self, IlqgParams, IlqgSolution};
 use cgps_core::{Cost, CostDerivatives, Dynamics};
@@ -56,7 +59,7 @@ impl SubspaceParams {
                 "init.action_subspace.dimension",
                 format!(
                     "must be between 1 and {} (the action has {m}), got {}",
-                    m - 1,
+                    m.saturating_sub(1),
                     self.dimension
                 ),
             ));
@@ -299,7 +302,7 @@ pub fn restrict(
     stage: &IlqgSolution,
     params: &IlqgParams,
 ) -> Result<IlqgSolution> {
-    let (_, v_init) = projected_tracking(dynamics, subspace, stage, x0)?;
+    let v_init = projected_tracking(dynamics, subspace, stage, x0)?.v;
     let reduced = ReducedDynamics { inner: dynamics, subspace };
     let reduced_cost = ReducedCost { inner: cost, subspace };
     let sol = ilqg::optimize(&reduced, &reduced_cost, x0, &v_init, params)?;
@@ -313,15 +316,14 @@ pub fn restrict(
 }
 
 /// The rollout from `x0` of `solution`'s tracking controller û_t + K_t (x_t − x̂_t) with its
-/// torques projected onto `subspace`: the states and the actions' coordinates v_t. (Its
-/// open-loop actions, projected, drift off its gait within a stride: the walker is unstable
-/// without feedback.)
+/// torques projected onto `subspace`. (Its open-loop actions, projected, drift off its gait
+/// within a stride: the walker is unstable without feedback.)
 pub fn projected_tracking(
     dynamics: &dyn Dynamics,
     subspace: &ActionSubspace,
     solution: &IlqgSolution,
     x0: &DVector<f64>,
-) -> Result<(Vec<DVector<f64>>, Vec<DVector<f64>>)> {
+) -> Result<ProjectedRollout> {
     let horizon = solution.u.len();
     let mut xs = vec![x0.clone()];
     let mut vs = Vec::with_capacity(horizon);
@@ -332,5 +334,14 @@ pub fn projected_tracking(
             xs.push(dynamics.step(t, &xs[t], &subspace.action(&vs[t]))?);
         }
     }
-    Ok((xs, vs))
+    Ok(ProjectedRollout { x: xs, v: vs })
+}
+
+/// A rollout with actions in the subspace's coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProjectedRollout {
+    /// The states x_0..x_{T−1}.
+    pub x: Vec<DVector<f64>>,
+    /// The actions' coordinates v_0..v_{T−1} (u_t = c + B v_t).
+    pub v: Vec<DVector<f64>>,
 }
