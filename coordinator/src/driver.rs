@@ -105,7 +105,7 @@ async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, Coordi
         let (n, m, inputs) = (task.state_dim(), task.action_dim(), task.policy_inputs());
         let initial_trajectories = || {
             let count = task.spec().train.len();
-            task.initial_trajectories_with(|i, init, seconds| {
+            task.initial_trajectories(|i, init, seconds| {
                 tracing::info!(
                     condition = i,
                     of = count,

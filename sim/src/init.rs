@@ -167,17 +167,12 @@ pub struct InitialTrajectory {
 }
 
 impl Task {
-    /// q_i(τ) for every training condition, in order. The conditions are optimized in
-    /// parallel; each is independent of the others, so the result does not depend on the
-    /// number of threads.
-    pub fn initial_trajectories(&self) -> Result<Vec<TrajectoryDistribution>> {
-        self.initial_trajectories_with(|_, _, _| {})
-    }
-
-    /// [`Task::initial_trajectories`], calling `done(i, init, seconds)` as each condition
-    /// finishes (from the thread that optimized it, in no fixed order): the walker's tracking
-    /// takes minutes, and this lets the caller show progress.
-    pub fn initial_trajectories_with(
+    /// q_i(τ) for every training condition, in order, calling `done(i, init, seconds)` as each
+    /// condition finishes (from the thread that optimized it, in no fixed order): the walker's
+    /// tracking takes minutes, and this lets the caller show progress. The conditions are
+    /// optimized in parallel; each is independent of the others, so the result does not depend
+    /// on the number of threads.
+    pub fn initial_trajectories(
         &self,
         done: impl Fn(usize, &InitialTrajectory, f64) + Sync,
     ) -> Result<Vec<TrajectoryDistribution>> {
