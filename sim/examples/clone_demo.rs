@@ -52,7 +52,7 @@ fn main() {
     let iters: u64 = env("FIT_ITERS", 300);
     let m = task.model().action_dim();
     let conditions = spec.train.len();
-    let limits = DVector::from_iterator(m, task.model().joints.iter().map(|j| j.torque_limit));
+    let limits = task.model().torque_limits();
 
     let mut states: Vec<DVector<f64>> = vec![];
     let mut labels: Vec<DVector<f64>> = vec![];

@@ -15,7 +15,7 @@
 //! - `W_X`: the weight of ‖x − x_demo‖² in the tracking cost (default: the config's).
 //! - `ITERS`: iLQG iterations per stage (default: the config's).
 //! - `CONDITIONS`: which training conditions, comma-separated (default all).
-use cgps_core::ilqg::{self, IlqgParams, IlqgSolution};
+use cgps_core::ilqg::{IlqgParams, IlqgSolution};
 use cgps_core::{Cost, Split};
 use cgps_sim::init::TrackingCost;
 use cgps_sim::subspace::*;
@@ -84,15 +84,20 @@ fn main() {
             w_u: spec.init.tracking_action_weight,
         };
         report(i, "demonstration", &demo.x, &demo.u, String::new());
-        let mut stage: Option<IlqgSolution> = None;
-        for &weight in &weights {
-            let penalized = PenalizedCost { base: &tracking, subspace: &sub, weight };
-            let start = stage.as_ref().map_or(&demo.u, |s| &s.u);
-            let sol = ilqg::optimize(dynamics, &penalized, &x0, start, &params).expect("stage");
-            report(i, &format!("penalty {weight:e}"), &sol.x, &sol.u, iterations(&sol));
-            stage = Some(sol);
-        }
-        let Some(stage) = &stage else { return };
+        let stage = penalty_stages(
+            dynamics,
+            &tracking,
+            &x0,
+            &demo.u,
+            &sub,
+            &weights,
+            &params,
+            |weight, sol| {
+                report(i, &format!("penalty {weight:e}"), &sol.x, &sol.u, iterations(sol))
+            },
+        )
+        .expect("penalty stages");
+        let stage = &stage;
         let rollout = projected_tracking(dynamics, &sub, stage, &x0).expect("projected rollout");
         let u: Vec<_> = rollout.v.iter().map(|v| sub.action(v)).collect();
         report(i, "projected tracking", &rollout.x, &u, String::new());

@@ -176,11 +176,12 @@ impl Task {
         &self,
         done: impl Fn(usize, &InitialTrajectory, f64) + Sync,
     ) -> Result<Vec<TrajectoryDistribution>> {
+        let subspace = self.init_subspace()?;
         (0..self.spec().train.len())
             .into_par_iter()
             .map(|i| {
                 let start = std::time::Instant::now();
-                let init = self.initial_trajectory(i)?;
+                let init = self.initial_trajectory_in(i, subspace.as_ref())?;
                 done(i, &init, start.elapsed().as_secs_f64());
                 Ok(init.q)
             })
@@ -189,6 +190,24 @@ impl Task {
 
     /// The initialization of training condition `i` (see the module documentation).
     pub fn initial_trajectory(&self, i: usize) -> Result<InitialTrajectory> {
+        self.initial_trajectory_in(i, self.init_subspace()?.as_ref())
+    }
+
+    /// `[task.init.action_subspace]`'s subspace, if the walker's initialization asks for one
+    /// (it is fitted to every condition's demonstration, so it is computed once for all).
+    fn init_subspace(&self) -> Result<Option<ActionSubspace>> {
+        match (&self.spec().init.action_subspace, &self.spec().robot) {
+            (Some(sub), RobotSpec::Walker(_)) => Ok(Some(self.demo_subspace(sub.dimension)?)),
+            _ => Ok(None),
+        }
+    }
+
+    /// [`Task::initial_trajectory`] with the subspace of [`Task::init_subspace`].
+    fn initial_trajectory_in(
+        &self,
+        i: usize,
+        subspace: Option<&ActionSubspace>,
+    ) -> Result<InitialTrajectory> {
         let params = &self.spec().init;
         let horizon = self.spec().horizon();
         let dynamics = self.dynamics(Split::Train, i)?;
@@ -230,11 +249,7 @@ impl Task {
                     w_x: params.tracking_state_weight,
                     w_u: params.tracking_action_weight,
                 };
-                let subspace = match &params.action_subspace {
-                    Some(sub) => Some((sub, self.demo_subspace(sub.dimension)?)),
-                    None => None,
-                };
-                let (solution, penalized) = match &subspace {
+                let (solution, penalized) = match params.action_subspace.as_ref().zip(subspace) {
                     None => (ilqg::optimize(dynamics, &tracking, x0, &demo.u, &params.ilqg)?, None),
                     Some((sub, subspace)) => {
                         let solution = track_in_subspace(
@@ -278,9 +293,6 @@ impl Task {
         for i in 0..self.spec().train.len() {
             torques.extend(demo_rollout(self, Split::Train, i, horizon)?.u);
         }
-        let model = self.model();
-        let limits =
-            DVector::from_iterator(model.action_dim(), model.joints.iter().map(|j| j.torque_limit));
-        ActionSubspace::fit(&torques, &limits, dimension)
+        ActionSubspace::fit(&torques, &self.model().torque_limits(), dimension)
     }
 }

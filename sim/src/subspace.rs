@@ -278,17 +278,43 @@ pub fn track_in_subspace(
     settings: &SubspaceParams,
     params: &IlqgParams,
 ) -> Result<IlqgSolution> {
+    let stage = penalty_stages(
+        dynamics,
+        cost,
+        x0,
+        u_init,
+        subspace,
+        &settings.penalty_weights,
+        params,
+        |_, _| {},
+    )?;
+    if settings.exact { restrict(dynamics, cost, x0, subspace, &stage, params) } else { Ok(stage) }
+}
+
+/// The penalty stages of [`track_in_subspace`]: DDP on the [`PenalizedCost`] for each weight
+/// in turn, from the open-loop rollout of `u_init` and then of the last stage's actions,
+/// calling `each(weight, solution)` after every stage. Returns the last stage's solution.
+#[allow(clippy::too_many_arguments)]
+pub fn penalty_stages(
+    dynamics: &dyn Dynamics,
+    cost: &dyn Cost,
+    x0: &DVector<f64>,
+    u_init: &[DVector<f64>],
+    subspace: &ActionSubspace,
+    weights: &[f64],
+    params: &IlqgParams,
+    mut each: impl FnMut(f64, &IlqgSolution),
+) -> Result<IlqgSolution> {
     let mut stage: Option<IlqgSolution> = None;
-    for &weight in &settings.penalty_weights {
+    for &weight in weights {
         let penalized = PenalizedCost { base: cost, subspace, weight };
         let start = stage.as_ref().map_or(u_init, |s| &s.u);
-        stage = Some(ilqg::optimize(dynamics, &penalized, x0, start, params)?);
+        let solution = ilqg::optimize(dynamics, &penalized, x0, start, params)?;
+        each(weight, &solution);
+        stage = Some(solution);
     }
-    match stage {
-        None => Err(invalid("init.action_subspace.penalty_weights", "needs at least one weight")),
-        Some(s) if !settings.exact => Ok(s),
-        Some(s) => restrict(dynamics, cost, x0, subspace, &s, params),
-    }
+    stage
+        .ok_or_else(|| invalid("init.action_subspace.penalty_weights", "needs at least one weight"))
 }
 
 /// DDP on `cost` with the actions restricted to `subspace` exactly, started from

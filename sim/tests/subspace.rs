@@ -297,7 +297,7 @@ fn the_walker_starts_from_restricted_trajectories_when_asked() {
         // penalized cost, so they feed back almost only within the subspace.
         let q = &init.q;
         assert_eq!(q.u_hat(), &init.solution.u[..]);
-        let limits: Vec<f64> = task.model().joints.iter().map(|j| j.torque_limit).collect();
+        let limits = task.model().torque_limits();
         let (mut outside, mut all) = (0.0, 0.0);
         for k in q.big_k() {
             for c in 0..k.ncols() {

@@ -9,7 +9,7 @@
 //! pose of link 0's centre; a joint angle is the child link's angle minus the parent's
 //! (counter-clockwise positive), so every coordinate is a rapier multibody coordinate.
 
-use nalgebra::{Rotation2, Vector2};
+use nalgebra::{DVector, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
@@ -122,6 +122,11 @@ impl RobotModel {
     /// Action dimension m: one torque per joint.
     pub fn action_dim(&self) -> usize {
         self.joints.len()
+    }
+
+    /// The joints' torque limits, N·m, in action order.
+    pub fn torque_limits(&self) -> DVector<f64> {
+        DVector::from_iterator(self.action_dim(), self.joints.iter().map(|j| j.torque_limit))
     }
 
     /// Total mass, kg.
