@@ -99,7 +99,11 @@ async fn build_task(handle: &RunHandle) -> Result<Arc<Task>, CoordinatorError> {
 /// to the demonstration first if the task asks for it (`[task.init.demo_policy]`).
 async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, CoordinatorError> {
     let task = task.clone();
-    let config = handle.config.cgps.clone();
+    let mut config = handle.config.cgps.clone();
+    if let Some(mirror) = task.policy_mirror() {
+        // `[task] stance_frame`: the policy sees the legs in the stance frame.
+        config.policy.mirror = Some(mirror);
+    }
     blocking(move || {
         let task_error = |e: cgps_sim::SimError| CoordinatorError::Task(e.to_string());
         let (n, m, inputs) = (task.state_dim(), task.action_dim(), task.policy_inputs());

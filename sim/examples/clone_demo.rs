@@ -88,7 +88,11 @@ fn main() {
         println!("dropped direction {dropped:.2} (variance {:.3e})", eig.eigenvalues[order[m - 1]]);
         (mean, basis, scale)
     });
-    let _ = CHANGES.set(Changes { passive: env("PASSIVE", 0), projection });
+    let _ = CHANGES.set(Changes {
+        passive: env("PASSIVE", 0),
+        couple: (env("COUPLE", 9usize) < 3).then(|| (env("COUPLE", 0), env("SIGN", 1.0), env("D", 0.0))),
+        projection,
+    });
     for i in 0..conditions {
         let r = {
             let dynamics = task.dynamics(Split::Train, i).expect("training condition");
@@ -255,6 +259,7 @@ fn main() {
 /// orthonormal basis and scale of the torques).
 struct Changes {
     passive: usize,
+    couple: Option<(usize, f64, f64)>,
     projection: Option<(DVector<f64>, DMatrix<f64>, DVector<f64>)>,
 }
 
@@ -270,6 +275,12 @@ fn act(g: &mut demo::Simbicon, x: &DVector<f64>) -> DVector<f64> {
         1 => u[2 + 3 * (1 - stance)] = 0.0,
         2 => u[2 + 3 * stance] = 0.0,
         _ => {}
+    }
+    // COUPLE = k: joint k of the two legs obeys u_left + SIGN · u_right = D, the swing leg's
+    // torque set from the stance leg's (a fixed 5-dimensional affine subspace).
+    if let Some((k, sign, d)) = changes.couple {
+        let (s, w) = (k + 3 * stance, k + 3 * (1 - stance));
+        u[w] = if w == k { d - sign * u[s] } else { sign * (d - u[s]) };
     }
     match &changes.projection {
         Some((mean, basis, scale)) => {

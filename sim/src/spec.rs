@@ -116,6 +116,12 @@ pub struct TaskSpec {
     /// the contact and kinematic features of the paper's prior walker work. Default false.
     #[serde(default)]
     pub gait_features: bool,
+    /// Walker only, with `gait_features`: the policy sees the legs in the stance frame, the
+    /// stance leg's joints first (`Task::policy_mirror`, a `cgps_core::policy::Mirror` keyed
+    /// on the stance-leg feature, which is then not an input), so one network serves both
+    /// legs' steps. Default false.
+    #[serde(default)]
+    pub stance_frame: bool,
 }
 
 fn one_flat_condition() -> Vec<ConditionSpec> {
@@ -142,6 +148,7 @@ impl TaskSpec {
             demo: SimbiconParams::default(),
             init,
             gait_features: false,
+            stance_frame: false,
         }
     }
 
@@ -222,12 +229,18 @@ impl TaskSpec {
             if self.gait_features {
                 return Err(invalid("gait_features", "only the walker has a gait"));
             }
+            if self.stance_frame {
+                return Err(invalid("stance_frame", "only the walker has legs"));
+            }
             if self.init.demo_policy.is_some() {
                 return Err(invalid("init.demo_policy", "the swimmer has no demonstration"));
             }
             if self.init.action_subspace.is_some() {
                 return Err(invalid("init.action_subspace", "the swimmer has no demonstration"));
             }
+        }
+        if self.stance_frame && !self.gait_features {
+            return Err(invalid("stance_frame", "needs gait_features = true (the stance leg)"));
         }
         if self.train.is_empty() {
             return Err(invalid("train", "needs at least one training condition"));

@@ -1,6 +1,7 @@
 //! [`Task`]: a built [`TaskSpec`] — the dynamics, cost and p(x_1) of every condition — as a
 //! `cgps_core::Problem`, with its success test.
 
+use cgps_core::policy::Mirror;
 use cgps_core::{Condition, InitialState, Problem, Split};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
@@ -184,12 +185,40 @@ impl Task {
     /// The state indices the policy sees. The walker leaves out root x (index 0), the swimmer
     /// root x and y (indices 0 and 1): the task is the same wherever the robot is, so a policy
     /// that saw its absolute position would have to learn that invariance from data.
+    ///
+    /// With `stance_frame` the stance-leg feature is left out too: it selects the frame
+    /// ([`Self::policy_mirror`]), and in that frame the stance leg is always the first.
     pub fn policy_inputs(&self) -> Vec<usize> {
         let first = match self.spec.robot {
             RobotSpec::Swimmer(_) => 2,
             RobotSpec::Walker(_) => 1,
         };
-        (first..Problem::state_dim(self)).collect()
+        let stance = self.stance_feature();
+        (first..Problem::state_dim(self)).filter(|&i| Some(i) != stance).collect()
+    }
+
+    /// With `[task] stance_frame`, the policy's mirror: where the stance-leg feature is +1
+    /// (leg 1 stands), the network sees the two legs' joint angles and velocities swapped and
+    /// its torques are swapped back, so it always sees the stance leg first. None otherwise.
+    pub fn policy_mirror(&self) -> Option<Mirror> {
+        let switch = self.stance_feature()?;
+        let n = Problem::state_dim(self);
+        let mut state: Vec<usize> = (0..n).collect();
+        let mut action: Vec<usize> = (0..self.model.action_dim()).collect();
+        let dofs = self.model.state_dim() / 2;
+        for leg_joint in 0..3 {
+            let (a, b) = (joint::hip(0) + leg_joint, joint::hip(1) + leg_joint);
+            action.swap(a, b);
+            for base in [3, 3 + dofs] {
+                state.swap(base + a, base + b);
+            }
+        }
+        Some(Mirror { switch, state, action })
+    }
+
+    /// The index of the stance-leg feature when the policy sees the stance frame.
+    fn stance_feature(&self) -> Option<usize> {
+        self.spec.stance_frame.then(|| self.model.state_dim())
     }
 
     /// Whether a rollout `xs` (T states, with actions `us`) of condition `i` of `split`

@@ -55,8 +55,10 @@ pub fn fit_policy(
     if params.refit_normalization {
         work.refit_normalization(&data.states)?;
     }
-    let (lambdas, unweighted_fallback) = data.effective_lambdas();
-    let objective = Objective::new(&work, data, &lambdas, params.l2);
+    let mirrored = network_data(&work, data)?;
+    let network = mirrored.as_ref().unwrap_or(data);
+    let (lambdas, unweighted_fallback) = network.effective_lambdas();
+    let objective = Objective::new(&work, network, &lambdas, params.l2);
     let theta0 = work.params().as_slice().to_vec();
     let (loss_before, _) = objective.evaluate(&theta0);
     if !loss_before.is_finite() {
@@ -110,6 +112,8 @@ pub fn fit_policy(
 /// the quantity [`FitReport::loss_after`] reports. For tests and diagnostics.
 pub fn fit_loss(policy: &GaussianMlpPolicy, data: &FitData, l2: f64) -> Result<f64> {
     check_shapes(policy, data)?;
+    let mirrored = network_data(policy, data)?;
+    let data = mirrored.as_ref().unwrap_or(data);
     let (lambdas, _) = data.effective_lambdas();
     let objective = Objective::new(policy, data, &lambdas, l2);
     Ok(objective.evaluate(policy.params().as_slice()).0)
@@ -118,9 +122,17 @@ pub fn fit_loss(policy: &GaussianMlpPolicy, data: &FitData, l2: f64) -> Result<f
 /// The gradient ∂L/∂θ (layout of [`GaussianMlpPolicy::params`]) of [`fit_loss`].
 pub fn fit_gradient(policy: &GaussianMlpPolicy, data: &FitData, l2: f64) -> Result<Vec<f64>> {
     check_shapes(policy, data)?;
+    let mirrored = network_data(policy, data)?;
+    let data = mirrored.as_ref().unwrap_or(data);
     let (lambdas, _) = data.effective_lambdas();
     let objective = Objective::new(policy, data, &lambdas, l2);
     Ok(objective.evaluate(policy.params().as_slice()).1)
+}
+
+/// The data in the network's frame when the policy has a mirror (see `policy/mirror.rs`); the
+/// objective and its gradient are then computed on it.
+fn network_data(policy: &GaussianMlpPolicy, data: &FitData) -> Result<Option<FitData>> {
+    policy.mirror().map(|m| m.network_data(data)).transpose()
 }
 
 fn check_shapes(policy: &GaussianMlpPolicy, data: &FitData) -> Result<()> {

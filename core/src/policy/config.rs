@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::mirror::Mirror;
 use crate::error::{CoreError, Result};
 
 /// The largest hidden width accepted from a config; far above the paper's 50 units, it only
@@ -22,11 +23,15 @@ pub struct PolicyConfig {
     /// stays strictly positive definite (the Eq. 8 closed form needs it for λ > 1).
     /// Default 1e-4.
     pub min_std: f64,
+    /// A mirror symmetry of μπ (checked against the state and action dimensions when the
+    /// policy is built). Default none. A task can supply it (`[task] stance_frame`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mirror: Option<Mirror>,
 }
 
 impl Default for PolicyConfig {
     fn default() -> Self {
-        Self { hidden: vec![10], init_std: 1.0, min_std: 1e-4 }
+        Self { hidden: vec![10], init_std: 1.0, min_std: 1e-4, mirror: None }
     }
 }
 

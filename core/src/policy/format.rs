@@ -18,7 +18,10 @@
 //!       "bias": [...] }             // length rows
 //!   ],
 //!   "sigma": [...],                 // σ_j > 0: Σπ = diag(σ_j²), length m
-//!   "min_std": 0.0001               // the floor on σ_j used when refitting Σπ
+//!   "min_std": 0.0001,              // the floor on σ_j used when refitting Σπ
+//!   "mirror": {                     // optional: the network sees mirrored states where
+//!     "switch": 18,                 //   x[switch] > 0: x'[i] = x[state[i]], u[j] = o[action[j]]
+//!     "state": [...], "action": [...] }   // (both involutions; absent: no mirror)
 //! }
 //! ```
 //!
@@ -33,6 +36,7 @@ use std::path::Path;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+use super::mirror::Mirror;
 use super::mlp::{GaussianMlpPolicy, Layer, check_indices};
 use crate::error::{CoreError, Result};
 
@@ -57,6 +61,8 @@ pub(crate) struct PolicyFile {
     layers: Vec<LayerFile>,
     sigma: Vec<f64>,
     min_std: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    mirror: Option<Mirror>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -92,6 +98,7 @@ impl From<GaussianMlpPolicy> for PolicyFile {
             layers,
             sigma: p.sigma.as_slice().to_vec(),
             min_std: p.min_std,
+            mirror: p.mirror,
         }
     }
 }
@@ -115,6 +122,9 @@ impl TryFrom<PolicyFile> for GaussianMlpPolicy {
             return Err(bad("action_dim is 0".into()));
         }
         values("sigma", &f.sigma, f.action_dim, true)?;
+        if let Some(mirror) = &f.mirror {
+            mirror.validate(f.state_dim, f.action_dim).map_err(|e| bad(e.to_string()))?;
+        }
         if !(f.min_std.is_finite() && f.min_std > 0.0) {
             return Err(bad(format!("min_std {} is not finite and > 0", f.min_std)));
         }
@@ -150,6 +160,7 @@ impl TryFrom<PolicyFile> for GaussianMlpPolicy {
             layers,
             sigma: DVector::from_vec(f.sigma),
             min_std: f.min_std,
+            mirror: f.mirror,
         })
     }
 }

@@ -2,13 +2,15 @@
 //!
 //! μπ(x) = W_L a_{L−1} + b_L with a_l = softplus(W_l a_{l−1} + b_l) and a_{−1} = the normalized
 //! inputs (x_{idx} − mean) / std over the selected state entries `idx`. Σπ = diag(σ_j²) does
-//! not depend on x.
+//! not depend on x. With a [`Mirror`] the network sees mirrored states where the mirror applies
+//! (see `mirror.rs`).
 
 use nalgebra::{DMatrix, DVector};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::config::PolicyConfig;
+use super::mirror::Mirror;
 use super::softplus::softplus_and_slope;
 use crate::check;
 use crate::error::{CoreError, Result};
@@ -40,6 +42,7 @@ pub struct GaussianMlpPolicy {
     pub(crate) layers: Vec<Layer>,
     pub(crate) sigma: DVector<f64>,
     pub(crate) min_std: f64,
+    pub(crate) mirror: Option<Mirror>,
 }
 
 impl GaussianMlpPolicy {
@@ -63,6 +66,9 @@ impl GaussianMlpPolicy {
             });
         }
         check_indices(&input_indices, state_dim)?;
+        if let Some(mirror) = &config.mirror {
+            mirror.validate(state_dim, action_dim)?;
+        }
         let d = input_indices.len();
         let mut widths = vec![d];
         widths.extend_from_slice(&config.hidden);
@@ -76,6 +82,7 @@ impl GaussianMlpPolicy {
             layers,
             sigma: DVector::from_element(action_dim, config.init_std),
             min_std: config.min_std,
+            mirror: config.mirror.clone(),
         })
     }
 
@@ -87,6 +94,11 @@ impl GaussianMlpPolicy {
     /// Which state entries the network sees, in input order.
     pub fn input_indices(&self) -> &[usize] {
         &self.input_indices
+    }
+
+    /// The mirror symmetry of μπ, if any.
+    pub fn mirror(&self) -> Option<&Mirror> {
+        self.mirror.as_ref()
     }
 
     /// The per-input normalization `(mean, std)`: the network sees (x_idx − mean) / std.
@@ -160,7 +172,7 @@ impl GaussianMlpPolicy {
     }
 
     /// Sets the input normalization to the mean and std of `states` (N×n, one full state per
-    /// row) while keeping μπ unchanged: the first layer absorbs the change,
+    /// row, mirrored first where the policy's mirror applies) while keeping μπ unchanged: the first layer absorbs the change,
     /// W' = W diag(std'/std), b' = b + W ((mean' − mean) / std).
     ///
     /// An input whose std is below 1e-8·(1 + |mean|) (constant in the data) keeps std 1, so a
@@ -171,6 +183,8 @@ impl GaussianMlpPolicy {
         if count == 0 {
             return Err(CoreError::Empty { what: "normalization states".into() });
         }
+        let mirrored = self.mirror.as_ref().map(|m| m.states_of(states));
+        let states = mirrored.as_ref().unwrap_or(states);
         let d = self.input_indices.len();
         let mut mean = DVector::zeros(d);
         let mut std = DVector::zeros(d);
@@ -194,8 +208,8 @@ impl GaussianMlpPolicy {
         Ok(())
     }
 
-    /// The normalized network inputs of `states` (N×n rows), as a d×N matrix (one column per
-    /// sample, the layout of the batched pass).
+    /// The normalized network inputs of `states` (N×n rows, already in the network's frame), as
+    /// a d×N matrix (one column per sample, the layout of the batched pass).
     pub(crate) fn normalized_inputs(&self, states: &DMatrix<f64>) -> DMatrix<f64> {
         let d = self.input_indices.len();
         DMatrix::from_fn(d, states.nrows(), |i, s| {
@@ -206,6 +220,15 @@ impl GaussianMlpPolicy {
     /// μπ for many states at once: `states` is N×n (one full state per row), the result N×m.
     /// Uses matrix–matrix products over the whole batch.
     pub fn mean_batch(&self, states: &DMatrix<f64>) -> DMatrix<f64> {
+        let Some(mirror) = &self.mirror else { return self.network_batch(states) };
+        let out = self.network_batch(&mirror.states_of(states));
+        DMatrix::from_fn(out.nrows(), out.ncols(), |r, j| {
+            if states[(r, mirror.switch)] > 0.0 { out[(r, mirror.action[j])] } else { out[(r, j)] }
+        })
+    }
+
+    /// The network's outputs for states already in its frame (N×n), N×m.
+    fn network_batch(&self, states: &DMatrix<f64>) -> DMatrix<f64> {
         let mut act = self.normalized_inputs(states);
         let last = self.layers.len() - 1;
         for (l, layer) in self.layers.iter().enumerate() {
@@ -253,7 +276,10 @@ impl PolicyLinearization for GaussianMlpPolicy {
     }
 
     fn mean(&self, x: &DVector<f64>) -> DVector<f64> {
-        self.forward_one(x).0
+        match &self.mirror {
+            Some(mirror) => mirror.action_of(x, self.forward_one(&mirror.state_of(x)).0),
+            None => self.forward_one(x).0,
+        }
     }
 
     fn mean_jacobian(&self, x: &DVector<f64>) -> DMatrix<f64> {
@@ -266,8 +292,18 @@ impl PolicyLinearization for GaussianMlpPolicy {
 
     /// ∂μπ/∂x by the chain rule, output side first:
     /// J = W_L diag(s_{L−1}) W_{L−1} ⋯ diag(s_0) W_0 diag(1/std), scattered into the full
-    /// m×n Jacobian (zero columns for state entries the network does not see).
+    /// m×n Jacobian (zero columns for state entries the network does not see), then mirrored
+    /// where the mirror applies.
     fn linearize(&self, x: &DVector<f64>) -> (DVector<f64>, DMatrix<f64>) {
+        let Some(mirror) = &self.mirror else { return self.network_linearization(x) };
+        let (o, j) = self.network_linearization(&mirror.state_of(x));
+        (mirror.action_of(x, o), mirror.jacobian_of(x, j))
+    }
+}
+
+impl GaussianMlpPolicy {
+    /// The network's output and Jacobian at a state already in its frame.
+    fn network_linearization(&self, x: &DVector<f64>) -> (DVector<f64>, DMatrix<f64>) {
         let (mean, slopes) = self.forward_one(x);
         let last = self.layers.len() - 1;
         let mut jac = self.layers[last].weight.clone();

@@ -4,6 +4,7 @@
 //! |---|---|
 //! | `config.rs` | [`PolicyConfig`]: widths, initial and minimum σ |
 //! | `softplus.rs` | the overflow-free softplus and its slope |
+//! | `mirror.rs` | [`Mirror`]: one network for both halves of a symmetric gait |
 //! | `mlp.rs` | [`GaussianMlpPolicy`]: parameters, normalization, μπ, ∂μπ/∂x |
 //! | `batch.rs` | the batched forward/backward pass used by the fit |
 //! | `format.rs` | the versioned save format, [`POLICY_FORMAT`] version [`POLICY_FORMAT_VERSION`] |
@@ -11,10 +12,12 @@
 pub(crate) mod batch;
 mod config;
 mod format;
+mod mirror;
 mod mlp;
 pub mod softplus;
 
 pub(crate) use batch::BatchPass;
 pub use config::{MAX_HIDDEN_WIDTH, PolicyConfig};
 pub use format::{POLICY_FORMAT, POLICY_FORMAT_VERSION};
+pub use mirror::Mirror;
 pub use mlp::GaussianMlpPolicy;

@@ -43,6 +43,11 @@ impl From<&GaussianMlpPolicy> for pb::Policy {
             layers,
             sigma: p.sigma_diag().as_slice().to_vec(),
             min_std: p.min_std(),
+            mirror: p.mirror().map(|m| pb::PolicyMirror {
+                switch: wire(m.switch),
+                state: m.state.iter().map(|&i| wire(i)).collect(),
+                action: m.action.iter().map(|&i| wire(i)).collect(),
+            }),
         }
     }
 }
@@ -64,7 +69,7 @@ impl TryFrom<pb::Policy> for GaussianMlpPolicy {
                 "bias": layer.bias,
             }));
         }
-        let file = json!({
+        let mut file = json!({
             "format": POLICY_FORMAT,
             "version": POLICY_FORMAT_VERSION,
             "activation": "softplus",
@@ -77,6 +82,9 @@ impl TryFrom<pb::Policy> for GaussianMlpPolicy {
             "sigma": p.sigma,
             "min_std": p.min_std,
         });
+        if let Some(m) = p.mirror {
+            file["mirror"] = json!({ "switch": m.switch, "state": m.state, "action": m.action });
+        }
         serde_json::from_value(file).map_err(|e| FieldError::new("policy", e.to_string()))
     }
 }
@@ -99,6 +107,28 @@ mod tests {
         let back = GaussianMlpPolicy::try_from(pb::Policy::from(&original)).expect("decodes");
         assert_eq!(back, original);
         assert_eq!(back.params().as_slice(), original.params().as_slice());
+    }
+
+    #[test]
+    fn a_mirrored_policy_round_trips_and_a_bad_mirror_is_refused() {
+        let mirror = cgps_core::policy::Mirror {
+            switch: 0,
+            state: vec![0, 2, 1, 3, 4],
+            action: vec![1, 0],
+        };
+        let config =
+            PolicyConfig { hidden: vec![3], mirror: Some(mirror), ..PolicyConfig::default() };
+        let mut rng = rng::stream(8, 0, 0, StreamPurpose::PolicyInit);
+        let original =
+            GaussianMlpPolicy::new(&config, 5, 2, vec![1, 2, 4], &mut rng).expect("valid policy");
+        let back = GaussianMlpPolicy::try_from(pb::Policy::from(&original)).expect("decodes");
+        assert_eq!(back, original);
+        let mut wire = pb::Policy::from(&original);
+        if let Some(m) = wire.mirror.as_mut() {
+            m.action = vec![0, 0];
+        }
+        let err = GaussianMlpPolicy::try_from(wire).expect_err("not a permutation");
+        assert!(err.to_string().contains("mirror"), "{err}");
     }
 
     #[test]

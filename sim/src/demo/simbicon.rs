@@ -151,6 +151,13 @@ pub struct SimbiconParams {
     /// A foot touches the ground when its lowest point is within this of the ground, m.
     /// Default 0.01.
     pub contact_distance: f64,
+    /// If set, the swing ankle's torque is not its PD's but this value minus the stance
+    /// ankle's torque (after the limits), N·m: the two ankle torques always sum to it, so the
+    /// torques stay in one fixed 5-dimensional affine subspace, the kind a policy with 5
+    /// hidden units can act in. Default none. With −10 the demonstration still walks on the
+    /// four starts of `configs/walker-5.toml` (0.82–0.91 m/s; docs/sim.md).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ankle_torque_sum: Option<f64>,
 }
 
 impl Default for SimbiconParams {
@@ -190,6 +197,7 @@ impl Default for SimbiconParams {
             lift_duration: None,
             max_step_duration: None,
             contact_distance: 0.01,
+            ankle_torque_sum: None,
         }
     }
 }
@@ -239,6 +247,7 @@ impl SimbiconParams {
             ("demo.torso_angle", self.torso_angle),
             ("demo.strike_distance", self.strike_distance),
             ("demo.capture_offset", self.capture_offset),
+            ("demo.ankle_torque_sum", self.ankle_torque_sum.unwrap_or(0.0)),
         ] {
             if !v.is_finite() {
                 return Err(invalid(name, "must be finite"));
@@ -393,6 +402,9 @@ impl Simbicon {
         u[joint::ankle(s)] = pd(joint::ankle(s), targets.stance_ankle, p.kp_ankle, p.kd_ankle);
         for (k, j) in self.model.joints.iter().enumerate() {
             u[k] = u[k].clamp(-j.torque_limit, j.torque_limit);
+        }
+        if let Some(sum) = p.ankle_torque_sum {
+            u[joint::ankle(w)] = sum - u[joint::ankle(s)];
         }
         u
     }
