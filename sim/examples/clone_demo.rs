@@ -19,6 +19,9 @@
 //!   per fit, the seed of the initial weights.
 //! - `PASSIVE`: 1 or 2 zeroes the swing or the stance ankle's torque in the controller (a
 //!   demonstration with one feedback loop fewer).
+//! - `COUPLE`, `SIGN`, `D`: with `COUPLE` = 0, 1 or 2 (hip, knee, ankle), the swing leg's torque
+//!   at that joint is set so that u_left + SIGN · u_right = D (a fixed 5-dimensional affine
+//!   subspace; `COUPLE=2 SIGN=1 D=-10` is `[task.demo] ankle_torque_sum = -10`).
 //! - `PROJECT`, `DROP`, `UNSCALED`: project the controller's torques onto a `PROJECT`-dimensional
 //!   affine subspace of its own rollouts' torques (scaled by the torque limits unless
 //!   `UNSCALED=1`): the principal directions but the `DROP`-th smallest (default 1), which it
