@@ -276,7 +276,8 @@ fn judge(
         }
         if let Some(r) = last {
             let q_cost = r.cost_q.get(i).copied().unwrap_or(f64::NAN);
-            if !(cost <= 1.10 * q_cost) {
+            // A NaN on either side is a failure too.
+            if cost.partial_cmp(&(1.10 * q_cost)).is_none_or(|o| o.is_gt()) {
                 success = false;
                 notes.push(format!(
                     "condition {i}: policy cost {cost:.4} vs trajectory cost {q_cost:.4}"
