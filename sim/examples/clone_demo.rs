@@ -93,7 +93,8 @@ fn main() {
     });
     let _ = CHANGES.set(Changes {
         passive: env("PASSIVE", 0),
-        couple: (env("COUPLE", 9usize) < 3).then(|| (env("COUPLE", 0), env("SIGN", 1.0), env("D", 0.0))),
+        couple: (env("COUPLE", 9usize) < 3)
+            .then(|| (env("COUPLE", 0), env("SIGN", 1.0), env("D", 0.0))),
         projection,
     });
     for i in 0..conditions {

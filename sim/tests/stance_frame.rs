@@ -13,8 +13,8 @@ use cgps_core::fit::{FitParams, fit_policy};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
 use cgps_core::{PolicyLinearization, Problem, Split};
-use cgps_sim::demo::{Simbicon, demo_policy_data, demo_rollout};
 use cgps_sim::TaskSpec;
+use cgps_sim::demo::{Simbicon, demo_policy_data, demo_rollout};
 use nalgebra::DVector;
 
 /// The `[task]` of configs/walker-5.toml.

@@ -111,11 +111,8 @@ mod tests {
 
     #[test]
     fn a_mirrored_policy_round_trips_and_a_bad_mirror_is_refused() {
-        let mirror = cgps_core::policy::Mirror {
-            switch: 0,
-            state: vec![0, 2, 1, 3, 4],
-            action: vec![1, 0],
-        };
+        let mirror =
+            cgps_core::policy::Mirror { switch: 0, state: vec![0, 2, 1, 3, 4], action: vec![1, 0] };
         let config =
             PolicyConfig { hidden: vec![3], mirror: Some(mirror), ..PolicyConfig::default() };
         let mut rng = rng::stream(8, 0, 0, StreamPurpose::PolicyInit);
