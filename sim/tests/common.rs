@@ -88,3 +88,23 @@ pub fn check_cost_derivatives(cost: &dyn cgps_core::Cost, x: &DVector<f64>, u: &
     assert!((&hess - &fd_hess).amax() < 1e-6 * (1.0 + hess.amax()), "hessian differs");
     assert!((&hess - hess.transpose()).amax() < 1e-12);
 }
+
+/// The deterministic policy's closed-loop rollout on training condition `i` for the task's
+/// horizon, judged by the task's success test.
+pub fn policy_verdict(
+    task: &Task,
+    policy: &impl cgps_core::PolicyLinearization,
+    i: usize,
+) -> cgps_sim::SuccessReport {
+    let horizon = task.spec().horizon();
+    let dynamics = task.dynamics(Split::Train, i).expect("dynamics");
+    let mut xs = vec![task.initial(Split::Train, i).expect("initial").mean().clone()];
+    let mut us = vec![];
+    for t in 0..horizon {
+        us.push(policy.mean(&xs[t]));
+        if t + 1 < horizon {
+            xs.push(dynamics.try_step(t, &xs[t], &us[t]).expect("try step"));
+        }
+    }
+    task.success(Split::Train, i, &xs, &us).expect("success")
+}

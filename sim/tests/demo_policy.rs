@@ -3,6 +3,8 @@
 //! states, the set must be reproducible from its seed, and a 10-unit policy fitted to it (with
 //! the gait features) must walk in closed loop, which a fit to noise-free rollouts does not.
 
+mod common;
+
 use cgps_core::fit::{FitParams, fit_policy};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
@@ -98,16 +100,7 @@ fn conditions_walked(task: &Task, noise_std: f64) -> usize {
     );
     (0..4)
         .filter(|&i| {
-            let dynamics = task.dynamics(Split::Train, i).expect("dynamics");
-            let mut xs = vec![task.initial(Split::Train, i).expect("initial").mean().clone()];
-            let mut us = vec![];
-            for t in 0..HORIZON {
-                us.push(policy.mean(&xs[t]));
-                if t + 1 < HORIZON {
-                    xs.push(dynamics.try_step(t, &xs[t], &us[t]).expect("try step"));
-                }
-            }
-            let report = task.success(Split::Train, i, &xs, &us).expect("success");
+            let report = common::policy_verdict(task, &policy, i);
             eprintln!("noise {noise_std}: condition {i}: {report:?}");
             !report.fell
         })

@@ -9,10 +9,12 @@
 //!   does not.
 //! - Bad settings are refused by name.
 
+mod common;
+
 use cgps_core::fit::{FitParams, fit_policy};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
-use cgps_core::{PolicyLinearization, Problem, Split};
+use cgps_core::{Problem, Split};
 use cgps_sim::TaskSpec;
 use cgps_sim::demo::{Simbicon, demo_policy_data, demo_rollout};
 use nalgebra::DVector;
@@ -92,19 +94,9 @@ fn walks_with_five_units(stance_frame: bool) -> usize {
         GaussianMlpPolicy::new(&config, n, m, task.policy_inputs(), &mut rng).expect("new");
     let fit = FitParams { max_iterations: params.fit_iterations, ..FitParams::default() };
     fit_policy(&mut policy, &data, &fit).expect("fit policy");
-    let horizon = task.spec().horizon();
     (0..4)
         .filter(|&i| {
-            let dynamics = task.dynamics(Split::Train, i).expect("dynamics");
-            let mut xs = vec![task.initial(Split::Train, i).expect("initial").mean().clone()];
-            let mut us = vec![];
-            for t in 0..horizon {
-                us.push(policy.mean(&xs[t]));
-                if t + 1 < horizon {
-                    xs.push(dynamics.try_step(t, &xs[t], &us[t]).expect("try step"));
-                }
-            }
-            let report = task.success(Split::Train, i, &xs, &us).expect("success");
+            let report = common::policy_verdict(&task, &policy, i);
             eprintln!("stance frame {stance_frame}: condition {i}: {report:?}");
             report.success
         })

@@ -258,3 +258,33 @@ pub fn run_cli(args: &[&str]) -> (Option<i32>, String) {
     let out = Command::new(cgps_bin()).args(args).output().expect("cgps runs");
     (out.status.code(), String::from_utf8_lossy(&out.stdout).to_string())
 }
+
+/// The iteration records of a finished run directory: the `iteration` field of every line of
+/// its `events.jsonl` that has one, in order.
+pub fn iteration_records(run_dir: &Path) -> Vec<serde_json::Value> {
+    let events = std::fs::read_to_string(run_dir.join("events.jsonl")).expect("events.jsonl");
+    events
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("JSON line"))
+        .filter_map(|v| v.get("iteration").cloned())
+        .collect()
+}
+
+/// Runs `cgps train CONFIG --workers N --no-progress --out OUT` to completion (it must succeed)
+/// and returns the run's iteration records.
+pub fn train_records(config: &Path, workers: &str, out: &Path) -> Vec<serde_json::Value> {
+    let status = Command::new(cgps_bin())
+        .arg("train")
+        .arg(config)
+        .args(["--workers", workers, "--no-progress", "--out"])
+        .arg(out)
+        .status()
+        .expect("cgps train runs");
+    assert!(status.success(), "cgps train --workers {workers} failed");
+    iteration_records(out)
+}
+
+/// A JSON array of numbers as f64s.
+pub fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+}

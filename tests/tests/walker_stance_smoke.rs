@@ -7,31 +7,14 @@
 use std::path::Path;
 
 use cgps_core::policy::GaussianMlpPolicy;
-use cgps_tests::procs::cgps_bin;
+use cgps_tests::procs::{numbers, train_records};
 
 fn config() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test/walker-stance-smoke.toml")
 }
 
 fn train(workers: &str, out: &Path) -> Vec<serde_json::Value> {
-    let status = std::process::Command::new(cgps_bin())
-        .arg("train")
-        .arg(config())
-        .args(["--workers", workers, "--no-progress", "--out"])
-        .arg(out)
-        .status()
-        .expect("cgps train runs");
-    assert!(status.success(), "cgps train --workers {workers} failed");
-    let events = std::fs::read_to_string(out.join("events.jsonl")).expect("events.jsonl");
-    events
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("JSON line"))
-        .filter_map(|v| v.get("iteration").cloned())
-        .collect()
-}
-
-fn numbers(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+    train_records(&config(), workers, out)
 }
 
 #[test]

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use cgps_tests::procs::cgps_bin;
+use cgps_tests::procs::{cgps_bin, iteration_records};
 
 fn config() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test/walker-subspace-smoke.toml")
@@ -29,13 +29,7 @@ fn train_config(config: &Path, workers: &str, out: &Path) -> (String, Vec<serde_
         .expect("cgps train runs");
     let log = String::from_utf8_lossy(&output.stderr).into_owned();
     assert!(output.status.success(), "cgps train --workers {workers} failed:\n{log}");
-    let events = std::fs::read_to_string(out.join("events.jsonl")).expect("events.jsonl");
-    let records = events
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("JSON line"))
-        .filter_map(|v| v.get("iteration").cloned())
-        .collect();
-    (log, records)
+    (log, iteration_records(out))
 }
 
 #[test]
