@@ -7,9 +7,11 @@
 //! | `connect.rs` | clients to a coordinator: URL, token, TLS |
 //! | `shutdown.rs` | SIGTERM / Ctrl-C as a future |
 //! | `run_dir.rs` | the files `cgps train` and `cgps submit --out` write |
+//! | `outcome.rs` | how a followed run ended: state, verdict, exit status |
 
 mod commands;
 mod connect;
+mod outcome;
 mod run_dir;
 mod shutdown;
 mod telemetry;
@@ -55,6 +57,8 @@ enum Command {
     Render(commands::render::Args),
     /// Run a method × task grid (the paper's Figure 1) and write plots and a results page.
     Experiment(commands::experiment::Args),
+    /// Print a run config with every default filled in, and its fingerprint.
+    Config(commands::config::Args),
 }
 
 fn main() -> ExitCode {
@@ -79,6 +83,7 @@ fn main() -> ExitCode {
             Command::Export(a) => commands::export::run(a).await,
             Command::Eval(a) => commands::eval::run(a).await,
             Command::Render(a) => commands::render::run(a).await,
+            Command::Config(a) => commands::config::run(a).await,
             Command::Experiment(a) => commands::experiment::run(a).await,
         }
     });

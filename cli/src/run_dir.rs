@@ -1,5 +1,6 @@
 //! The files of a run directory: `config.toml`, `progress.csv`, `events.jsonl`,
-//! `policy.json`, `cost.svg` (and the rollout renders written by `cgps train`).
+//! `verdict.json` (the final policy's task test), `policy.json`, `cost.svg` (and the rollout
+//! renders written by `cgps train`).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -7,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use cgps_core::cgps::IterationRecord;
+use cgps_core::verdict::Verdict;
 use cgps_proto::pb::{self, run_event::Kind};
 use serde_json::json;
 
@@ -73,6 +75,16 @@ impl RunDir {
                     pb::RunState::try_from(s.state).map(|s| s.as_str_name()).unwrap_or("UNKNOWN");
                 json!({ "sequence": e.sequence, "unix_ms": e.unix_ms,
                         "state": state.trim_start_matches("RUN_STATE_").to_lowercase(), "message": s.message })
+            }
+            Some(Kind::Verdict(v)) => {
+                let verdict = Verdict::try_from(v.clone())
+                    .map_err(|e| anyhow::anyhow!("the run's verdict: {e}"))?;
+                let mut doc = serde_json::to_value(&verdict)?;
+                doc["solved"] = verdict.solved().into();
+                let path = self.path.join("verdict.json");
+                std::fs::write(&path, serde_json::to_string_pretty(&doc)? + "\n")
+                    .with_context(|| format!("writing {}", path.display()))?;
+                json!({ "sequence": e.sequence, "unix_ms": e.unix_ms, "verdict": doc })
             }
             None => return Ok(()),
         };

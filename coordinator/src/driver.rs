@@ -329,5 +329,40 @@ async fn iterate(
         };
         tracing::info!(iteration = k, "iteration done");
     }
-    (Some(cgps), Ok(()))
+    match publish_verdict(handle, ctx, &task, cgps).await {
+        Ok(c) => (Some(c), Ok(())),
+        Err((c, e)) => (c, Err(e)),
+    }
+}
+
+/// Judges the final policy by the task test on every condition and publishes the verdict
+/// (checkpointed first, like every event). A run resumed after its verdict was published
+/// keeps that one: the policy has not changed since.
+async fn publish_verdict(
+    handle: &Arc<RunHandle>,
+    ctx: &Arc<DriverContext>,
+    task: &Arc<Task>,
+    cgps: Cgps,
+) -> Result<Cgps, (Option<Cgps>, CoordinatorError)> {
+    let iteration = cgps.iteration();
+    if handle.status().verdict().is_some_and(|v| v.iteration == iteration) {
+        return Ok(cgps);
+    }
+    let task = task.clone();
+    let judged = blocking(move || {
+        let verdict = cgps.policy().map(|policy| {
+            let q_costs = cgps.history().last().map(|r| r.cost_q.clone()).unwrap_or_default();
+            task.verdict(policy, iteration, &q_costs)
+        });
+        (cgps, verdict)
+    })
+    .await;
+    let (cgps, verdict) = match judged {
+        Ok((c, Some(v))) => (c, v),
+        Ok((c, None)) => return Ok(c),
+        Err(e) => return Err((None, e)),
+    };
+    tracing::info!(solved = verdict.solved(), summary = %verdict.summary(), "verdict");
+    let event = handle.next_event(EventKind::Verdict(verdict));
+    checkpoint_and_publish(handle, ctx, event, cgps, tracing::Span::current()).await
 }

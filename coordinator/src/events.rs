@@ -1,6 +1,7 @@
 //! A run's states and events, as stored in its checkpoint and streamed by WatchRun.
 
 use cgps_core::cgps::IterationRecord;
+use cgps_core::verdict::Verdict;
 use cgps_proto::pb;
 use serde::{Deserialize, Serialize};
 
@@ -63,6 +64,8 @@ pub enum EventKind {
         /// Why.
         message: String,
     },
+    /// The final policy's task test, just before the run's last state change.
+    Verdict(Verdict),
 }
 
 /// One event of a run, numbered from 0 without gaps.
@@ -85,6 +88,7 @@ impl RunEvent {
                 state: pb::RunState::from(*state) as i32,
                 message: message.clone(),
             }),
+            EventKind::Verdict(v) => pb::run_event::Kind::Verdict(v.into()),
         };
         pb::RunEvent {
             sequence: self.sequence,

@@ -8,6 +8,7 @@ use std::sync::{Mutex, MutexGuard};
 
 use cgps_core::cgps::Cgps;
 use cgps_core::policy::GaussianMlpPolicy;
+use cgps_core::verdict::Verdict;
 use cgps_proto::pb;
 use tokio::sync::watch;
 
@@ -28,6 +29,16 @@ pub struct RunStatus {
     pub events: Vec<RunEvent>,
     /// The latest policy and the number of completed iterations it comes from.
     pub policy: Option<(u64, GaussianMlpPolicy)>,
+}
+
+impl RunStatus {
+    /// The final policy's task test, once the run has published it.
+    pub fn verdict(&self) -> Option<&Verdict> {
+        self.events.iter().rev().find_map(|e| match &e.kind {
+            EventKind::Verdict(v) => Some(v),
+            _ => None,
+        })
+    }
 }
 
 /// One run.
@@ -124,7 +135,7 @@ impl RunHandle {
                         s.error = message.clone();
                     }
                 }
-                EventKind::Iteration(_) => {}
+                EventKind::Iteration(_) | EventKind::Verdict(_) => {}
             }
             if let Some(g) = cgps {
                 s.completed_iterations = g.iteration();
@@ -172,6 +183,7 @@ impl RunHandle {
             config_toml: self.config_toml.clone(),
             created_unix_ms: self.created_unix_ms,
             next_sequence: s.events.len() as u64,
+            verdict: s.verdict().map(Into::into),
         }
     }
 }

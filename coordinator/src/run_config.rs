@@ -6,6 +6,44 @@ use cgps_proto::FieldError;
 use cgps_sim::TaskSpec;
 use serde::{Deserialize, Serialize};
 
+/// The validated settings of each robot's runs, as run-config TOML (the comments in each file
+/// say why each value is what it is).
+const SWIMMER_DEFAULTS: &str = include_str!("defaults/swimmer.toml");
+const WALKER_DEFAULTS: &str = include_str!("defaults/walker.toml");
+
+/// The defaults of the robot a config names (`task.robot.kind`), or none when it names no
+/// known robot (deserialization then reports the field).
+///
+/// The library's own defaults (`CgpsConfig::default()`) are neutral starting points for any
+/// problem; the settings that make the paper's tasks learn differ between the swimmer and
+/// the walker (cost scale and its ramp, η, samples, the fit), so a run config takes them
+/// from its robot. A config's own values always win, field by field.
+pub fn robot_defaults(config: &toml::Table) -> Option<toml::Table> {
+    let kind = config.get("task")?.get("robot")?.get("kind")?.as_str()?;
+    let text = match kind {
+        "swimmer" => SWIMMER_DEFAULTS,
+        "walker" => WALKER_DEFAULTS,
+        _ => return None,
+    };
+    Some(toml::from_str(text).expect("the embedded robot defaults are valid TOML"))
+}
+
+/// Puts `defaults` under `table`: every key `table` lacks is taken from `defaults`, tables are
+/// merged key by key, and any other value of `table` (arrays included) stays as it is.
+fn merge_under(table: &mut toml::Table, defaults: toml::Table) {
+    for (key, default) in defaults {
+        match (table.get_mut(&key), default) {
+            (None, default) => {
+                table.insert(key, default);
+            }
+            (Some(toml::Value::Table(mine)), toml::Value::Table(theirs)) => {
+                merge_under(mine, theirs);
+            }
+            (Some(_), _) => {}
+        }
+    }
+}
+
 /// What `cgps train` writes besides the policy; ignored by a standalone coordinator.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -36,11 +74,16 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
-    /// Parses and validates a TOML run config. The error's field is `config.<path>`.
+    /// Parses and validates a TOML run config. Fields the config leaves out take its robot's
+    /// validated defaults ([`robot_defaults`]), then the library's. The error's field is
+    /// `config.<path>`.
     pub fn parse(text: &str) -> Result<Self, FieldError> {
-        let de = toml::Deserializer::parse(text)
-            .map_err(|e| FieldError::new("config", e.message().to_string()))?;
-        let config: RunConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+        let mut table: toml::Table =
+            toml::from_str(text).map_err(|e| FieldError::new("config", e.message().to_string()))?;
+        if let Some(defaults) = robot_defaults(&table) {
+            merge_under(&mut table, defaults);
+        }
+        let config: RunConfig = serde_path_to_error::deserialize(table).map_err(|e| {
             let path = e.path().to_string();
             let field = if path.is_empty() || path == "." {
                 "config".to_string()
@@ -68,6 +111,17 @@ impl RunConfig {
     /// The config with every default filled in, as TOML (what `config.toml` of a run holds).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// A fingerprint of the resolved config (64-bit FNV-1a of [`Self::to_toml`], hex): two
+    /// configs with the same fingerprint are the same run, whatever each file spells out
+    /// and whatever it leaves to the defaults. docs/RESULTS.md lists each shipped config's
+    /// fingerprint beside its measured verdict, and a test checks they still match.
+    pub fn fingerprint(&self) -> String {
+        let hash = self.to_toml().bytes().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+        });
+        format!("{hash:016x}")
     }
 
     /// The task spec as the JSON document jobs carry.

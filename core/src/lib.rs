@@ -18,6 +18,7 @@
 //! | [`schedule`] | the cost-scale schedule |
 //! | [`cgps`] | Algorithm 1 as a state machine, and the in-process driver |
 //! | [`rng`] | deterministic random streams |
+//! | [`verdict`] | whether a trained policy solves its task, condition by condition |
 //! | [`error`] | [`CoreError`] |
 
 pub mod cgps;
@@ -40,6 +41,7 @@ pub mod sampling;
 pub mod schedule;
 pub mod trajectory;
 pub mod trajopt;
+pub mod verdict;
 
 pub use cost::{Cost, CostDerivatives, ScaledCost};
 pub use dynamics::Dynamics;

@@ -15,6 +15,7 @@
 //! | [`cost`] | the task cost ℓ(x, u) with exact derivatives |
 //! | [`spec`] | [`TaskSpec`]: the serde task description and its validation |
 //! | [`task`] | [`Task`]: a built task, a `cgps_core::Problem`, with its success test |
+//! | `verdict` | `Task::verdict`: the success test of a policy on every condition |
 //! | [`init`] | initial trajectory distributions (iLQG for the swimmer, tracked demos for the walker) |
 //! | [`demo`] | the SIMBICON-style walking controller |
 //! | [`render`] | SVG stills and animations of rollouts |
@@ -35,6 +36,7 @@ pub mod spec;
 pub mod subspace;
 pub mod task;
 pub mod terrain;
+mod verdict;
 mod world;
 
 pub use cost::{CostParams, TaskCost};

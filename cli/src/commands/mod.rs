@@ -1,6 +1,7 @@
 //! One subcommand per file.
 
 pub mod cancel;
+pub mod config;
 pub mod coordinator;
 pub mod eval;
 pub mod experiment;

@@ -8,6 +8,7 @@ use cgps_proto::pb;
 
 use crate::commands::watch::{describe, follow};
 use crate::connect::{CoordinatorArgs, status_error};
+use crate::outcome::RequireSuccess;
 
 /// Submit a run config (TOML) to a coordinator and print the run's id. Submitting the same
 /// --run-id with the same config again is a no-op that prints the same id.
@@ -18,9 +19,13 @@ pub struct Args {
     /// The run's id (default: chosen by the coordinator).
     #[arg(long)]
     pub run_id: Option<String>,
-    /// Stream the run's events until it ends; exit non-zero unless it succeeded.
+    /// Stream the run's events until it ends, then the final policy's task test; exit 1 when
+    /// the run fails or is cancelled.
     #[arg(long)]
     pub wait: bool,
+    /// With --wait: also exit 3 when the run finishes but its policy fails the task test.
+    #[command(flatten)]
+    pub require: RequireSuccess,
     #[command(flatten)]
     pub coordinator: CoordinatorArgs,
 }
@@ -40,6 +45,7 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !args.wait {
         return Ok(ExitCode::SUCCESS);
     }
-    let state = follow(&mut client, &run.run_id, |e| eprintln!("{}", describe(e))).await?;
-    Ok(if state == pb::RunState::Succeeded { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    let ended = follow(&mut client, &run.run_id, |e| eprintln!("{}", describe(e))).await?;
+    eprintln!("{}", ended.closing_line(&run.run_id));
+    Ok(ended.exit_code(args.require))
 }

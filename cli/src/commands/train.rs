@@ -18,13 +18,17 @@ use tokio::sync::watch;
 use crate::commands::export::fetch;
 use crate::commands::watch::{describe, follow};
 use crate::connect::status_error;
+use crate::outcome::RequireSuccess;
 use crate::run_dir::RunDir;
 use crate::telemetry::{self, LogFormat};
 
 /// Train a policy on a run config. Starts a coordinator and --workers workers inside this
 /// process (real gRPC on 127.0.0.1), submits the run, shows a progress bar and one line per
 /// iteration, and writes the run directory: config.toml (resolved), progress.csv,
-/// events.jsonl, policy.json, cost.svg and rollout renders. Running the same command again
+/// events.jsonl, policy.json, verdict.json, cost.svg and rollout renders. It ends with the
+/// final policy's task test on every training and held-out condition: a run that finished
+/// has done its iterations, the verdict says whether its policy works. Exit status: 0 when
+/// the run finished, 1 when it failed, 3 with --require-success when the policy fails. Running the same command again
 /// with the same --out resumes an interrupted run from its last checkpoint.
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -42,6 +46,8 @@ pub struct Args {
     /// No progress bar (one line per iteration only).
     #[arg(long)]
     pub no_progress: bool,
+    #[command(flatten)]
+    pub require: RequireSuccess,
 }
 
 /// Trains and writes the run directory.
@@ -103,7 +109,9 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    bar.println(format!("run {submitted}: {} -> {}", args.config.display(), out.display()));
+    // A hidden bar prints nothing, so without the bar the lines go straight to stdout.
+    let say = |line: String| if bar.is_hidden() { println!("{line}") } else { bar.println(line) };
+    say(format!("run {submitted}: {} -> {}", args.config.display(), out.display()));
     let render_every = config.output.render_every;
     let mut write_error = None;
     // Renders every few iterations happen beside the event stream, so a slow render never
@@ -135,11 +143,11 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
         })
     };
-    let state = follow(&mut client, &submitted, |e| {
+    let ended = follow(&mut client, &submitted, |e| {
         if let Err(err) = run_dir.record(e) {
             write_error.get_or_insert(err);
         }
-        bar.println(describe(e));
+        say(describe(e));
         if let Some(Kind::Iteration(r)) = &e.kind {
             bar.set_position(r.iteration + 1);
             if render_every > 0 && (r.iteration + 1) % render_every == 0 && r.iteration + 1 < total
@@ -156,7 +164,7 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         return Err(e.context("writing the run directory"));
     }
     run_dir.write_cost_plot()?;
-    let ok = state == pb::RunState::Succeeded;
+    let ok = ended.state == pb::RunState::Succeeded;
     match fetch(&mut client, &submitted).await {
         Ok((iteration, policy)) => {
             policy.save(out.join("policy.json"))?;
@@ -173,11 +181,8 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         Err(e) if ok => return Err(e),
         Err(_) => {}
     }
-    println!(
-        "run {submitted} {}; files in {}",
-        state.as_str_name().trim_start_matches("RUN_STATE_").to_lowercase(),
-        out.display()
-    );
+    println!("files in {}", out.display());
+    println!("{}", ended.closing_line(&submitted));
 
     let _ = stop_tx.send(true);
     for w in workers {
@@ -185,7 +190,7 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let _ = coordinator.await;
     telemetry.shutdown().await;
-    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(ended.exit_code(args.require))
 }
 
 /// Submits once the embedded coordinator answers (it binds before it serves).

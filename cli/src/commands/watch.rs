@@ -2,18 +2,23 @@
 
 use std::process::ExitCode;
 
+use cgps_core::verdict::Verdict;
 use cgps_proto::client::AuthChannel;
 use cgps_proto::pb::{self, coordinator_client::CoordinatorClient, run_event::Kind};
 use tokio_stream::StreamExt;
 
 use crate::connect::{CoordinatorArgs, status_error};
+use crate::outcome::{Ended, RequireSuccess, state_word};
 
-/// Stream a run's events (its whole history first) until the run ends. Exits 0 when it
-/// succeeded, 1 when it failed or was cancelled.
+/// Stream a run's events (its whole history first) until the run ends, then the final
+/// policy's task test on every condition. Exits 0 when the run finished, 1 when it failed or
+/// was cancelled, and with --require-success 3 when the policy fails the task test.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The run's id.
     pub run_id: String,
+    #[command(flatten)]
+    pub require: RequireSuccess,
     #[command(flatten)]
     pub coordinator: CoordinatorArgs,
 }
@@ -38,27 +43,27 @@ pub fn describe(e: &pb::RunEvent) -> String {
             )
         }
         Some(Kind::State(s)) => {
-            let state =
-                pb::RunState::try_from(s.state).map(|s| s.as_str_name()).unwrap_or("UNKNOWN");
-            format!(
-                "state {}: {}",
-                state.trim_start_matches("RUN_STATE_").to_lowercase(),
-                s.message
-            )
+            let state = pb::RunState::try_from(s.state).unwrap_or(pb::RunState::Unspecified);
+            format!("state {}: {}", state_word(state), s.message)
         }
+        Some(Kind::Verdict(v)) => match Verdict::try_from(v.clone()) {
+            Ok(v) => format!("the final policy's task test, per condition:\n{v}"),
+            Err(e) => format!("(a verdict that does not decode: {e})"),
+        },
         None => "(empty event)".to_string(),
     }
 }
 
 /// Streams the events of `run_id` from `from` to the run's end, calling `on_event` for each;
-/// returns the final state. Reconnects (continuing from the last sequence) when the stream
+/// returns the final state and the verdict. Reconnects (continuing from the last sequence) when the stream
 /// breaks, e.g. across a coordinator restart.
 pub async fn follow(
     client: &mut CoordinatorClient<AuthChannel>,
     run_id: &str,
     mut on_event: impl FnMut(&pb::RunEvent),
-) -> anyhow::Result<pb::RunState> {
+) -> anyhow::Result<Ended> {
     let mut next = 0;
+    let mut verdict = None;
     let mut failures = 0;
     loop {
         let stream = client
@@ -72,6 +77,9 @@ pub async fn follow(
                         Ok(e) => {
                             next = e.sequence + 1;
                             failures = 0;
+                            if let Some(Kind::Verdict(v)) = &e.kind {
+                                verdict = Verdict::try_from(v.clone()).ok();
+                            }
                             on_event(&e);
                         }
                         Err(_) => break,
@@ -95,7 +103,7 @@ pub async fn follow(
                     pb::RunState::Succeeded | pb::RunState::Failed | pb::RunState::Cancelled
                 ) && next >= run.next_sequence
                 {
-                    return Ok(state);
+                    return Ok(Ended { state, verdict });
                 }
             }
             Err(s) => {
@@ -109,9 +117,10 @@ pub async fn follow(
     }
 }
 
-/// Follows the run and prints every event.
+/// Follows the run, prints every event, and ends with the verdict's line.
 pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut client = args.coordinator.client()?;
-    let state = follow(&mut client, &args.run_id, |e| println!("{}", describe(e))).await?;
-    Ok(if state == pb::RunState::Succeeded { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    let ended = follow(&mut client, &args.run_id, |e| println!("{}", describe(e))).await?;
+    println!("{}", ended.closing_line(&args.run_id));
+    Ok(ended.exit_code(args.require))
 }

@@ -8,9 +8,11 @@
 //! | [`policy`] | `GaussianMlpPolicy` |
 //! | [`job`] | `TrajectoryJob`, `TrajectoryResult`, `JobTimings`, `Algorithm` |
 //! | [`record`] | `IterationRecord`, λ summary, iteration timings |
+//! | [`verdict`] | `Verdict`, the final policy's task test |
 
 pub mod job;
 pub mod packing;
 pub mod policy;
 pub mod record;
 pub mod trajectory;
+pub mod verdict;
