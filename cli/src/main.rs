@@ -8,10 +8,12 @@
 //! | `shutdown.rs` | SIGTERM / Ctrl-C as a future |
 //! | `run_dir.rs` | the files `cgps train` and `cgps submit --out` write |
 //! | `outcome.rs` | how a followed run ended: state, verdict, exit status |
+//! | `plot.rs` | the cost-per-iteration line charts (run and experiment) |
 
 mod commands;
 mod connect;
 mod outcome;
+mod plot;
 mod run_dir;
 mod shutdown;
 mod telemetry;

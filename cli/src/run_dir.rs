@@ -12,6 +12,8 @@ use cgps_core::verdict::Verdict;
 use cgps_proto::pb::{self, run_event::Kind};
 use serde_json::json;
 
+use crate::plot::{self, Series, Stroke};
+
 /// An open run directory.
 pub struct RunDir {
     /// The directory.
@@ -93,106 +95,35 @@ impl RunDir {
         Ok(())
     }
 
-    /// Writes `cost.svg`: mean cost per iteration of q, the policy, and the held-out policy.
+    /// Writes `cost.svg`: mean cost per iteration of q and of the policy on the training
+    /// conditions (solid) and on the held-out ones (dotted, if there are any), costs above 10
+    /// × the median of the first iteration's costs drawn clamped.
     pub fn write_cost_plot(&self) -> anyhow::Result<()> {
+        let column = |cost: fn(&IterationRecord) -> &Vec<f64>| -> Vec<Option<f64>> {
+            self.records.iter().map(|r| (!cost(r).is_empty()).then(|| mean(cost(r)))).collect()
+        };
         let series = [
-            (
-                "q (trajectories)",
-                "#1f77b4",
-                self.records.iter().map(|r| mean(&r.cost_q)).collect::<Vec<_>>(),
-            ),
-            (
-                "policy, train",
-                "#d62728",
-                self.records.iter().map(|r| mean(&r.cost_policy)).collect(),
-            ),
-            (
-                "policy, held out",
-                "#2ca02c",
-                self.records.iter().map(|r| mean(&r.cost_policy_test)).collect(),
-            ),
+            ("q (trajectories)", "#1f77b4", Stroke::Solid, column(|r| &r.cost_q)),
+            ("policy, train", "#d62728", Stroke::Solid, column(|r| &r.cost_policy)),
+            ("policy, held out", "#d62728", Stroke::Dotted, column(|r| &r.cost_policy_test)),
         ];
-        std::fs::write(self.path.join("cost.svg"), cost_plot(&series))?;
+        let series: Vec<Series> = series
+            .into_iter()
+            .filter(|(_, _, _, values)| values.iter().any(Option::is_some))
+            .map(|(name, color, stroke, values)| Series {
+                name: name.into(),
+                color: color.into(),
+                stroke,
+                values,
+            })
+            .collect();
+        let clamp = self.records.first().and_then(|r| {
+            plot::clamp_from(&[&r.cost_q[..], &r.cost_policy, &r.cost_policy_test].concat())
+        });
+        std::fs::write(
+            self.path.join("cost.svg"),
+            plot::cost_plot("cost per iteration", &series, clamp),
+        )?;
         Ok(())
     }
-}
-
-/// A line chart of cost per iteration, log-scaled when every value is positive.
-pub fn cost_plot(series: &[(&str, &str, Vec<f64>)]) -> String {
-    let (w, h, left, right, top, bottom) = (720.0, 420.0, 80.0, 20.0, 30.0, 50.0);
-    let values: Vec<f64> =
-        series.iter().flat_map(|s| s.2.iter().copied()).filter(|v| v.is_finite()).collect();
-    let log = !values.is_empty() && values.iter().all(|&v| v > 0.0);
-    let f = |v: f64| if log { v.log10() } else { v };
-    let (mut lo, mut hi) = values
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(f(v)), b.max(f(v))));
-    if !lo.is_finite() {
-        (lo, hi) = (0.0, 1.0);
-    }
-    if hi - lo < 1e-12 {
-        hi = lo + 1.0;
-    }
-    let n = series.iter().map(|s| s.2.len()).max().unwrap_or(0).max(2);
-    let x = |i: usize| left + (w - left - right) * i as f64 / (n - 1) as f64;
-    let y = |v: f64| top + (h - top - bottom) * (1.0 - (f(v) - lo) / (hi - lo));
-    let mut svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n\
-         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-         <text x=\"{}\" y=\"18\" text-anchor=\"middle\">cost per iteration{}</text>\n\
-         <line x1=\"{left}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n\
-         <line x1=\"{left}\" y1=\"{top}\" x2=\"{left}\" y2=\"{}\" stroke=\"black\"/>\n\
-         <text x=\"{}\" y=\"{}\" text-anchor=\"middle\">iteration</text>\n",
-        w / 2.0,
-        if log { " (log scale)" } else { "" },
-        h - bottom,
-        w - right,
-        h - bottom,
-        h - bottom,
-        (left + w - right) / 2.0,
-        h - 12.0
-    );
-    for k in 0..=4 {
-        let t = lo + (hi - lo) * k as f64 / 4.0;
-        let label = if log { 10f64.powf(t) } else { t };
-        let yy = top + (h - top - bottom) * (1.0 - k as f64 / 4.0);
-        svg.push_str(&format!(
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{label:.3e}</text>\n<line x1=\"{left}\" y1=\"{yy}\" x2=\"{}\" y2=\"{yy}\" stroke=\"#ddd\"/>\n",
-            left - 6.0,
-            yy + 4.0,
-            w - right
-        ));
-    }
-    for i in [0, n - 1] {
-        svg.push_str(&format!(
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n",
-            x(i),
-            h - bottom + 16.0,
-            i + 1
-        ));
-    }
-    for (k, (name, color, vs)) in series.iter().enumerate() {
-        let pts: Vec<String> = vs
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .map(|(i, &v)| format!("{:.1},{:.1}", x(i), y(v)))
-            .collect();
-        if !pts.is_empty() {
-            svg.push_str(&format!(
-                "<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"2\" points=\"{}\"/>\n",
-                pts.join(" ")
-            ));
-        }
-        let ly = top + 14.0 * k as f64 + 8.0;
-        svg.push_str(&format!(
-            "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{color}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{name}</text>\n",
-            w - right - 160.0,
-            w - right - 140.0,
-            w - right - 135.0,
-            ly + 4.0
-        ));
-    }
-    svg.push_str("</svg>\n");
-    svg
 }

@@ -47,9 +47,9 @@ impl Task {
                     Split::Train => q_costs.get(i).copied(),
                     Split::Test => None,
                 };
-                let judged = rollout
-                    .map_err(|e| e.to_string())
-                    .and_then(|(xs, us)| self.success(split, i, &xs, &us).map_err(|e| e.to_string()));
+                let judged = rollout.map_err(|e| e.to_string()).and_then(|(xs, us)| {
+                    self.success(split, i, &xs, &us).map_err(|e| e.to_string())
+                });
                 match judged {
                     Ok(r) => ConditionVerdict {
                         split,

@@ -48,8 +48,103 @@ fn a_typo_in_a_shipped_config_names_the_field() {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/swimmer.toml"),
     )
     .expect("readable");
-    let e = RunConfig::parse(&text.replace("samples_per_condition", "samples_per_conditon"))
-        .expect_err("typo");
-    assert!(e.field.starts_with("config.cgps"), "{e}");
-    assert!(e.reason.contains("samples_per_conditon"), "{e}");
+    assert!(text.contains("hidden = [10]"));
+    let e = RunConfig::parse(&text.replace("hidden = [10]", "hiden = [10]")).expect_err("typo");
+    assert_eq!(e.field, "config.cgps.policy.hiden", "{e}");
+    assert!(e.reason.contains("hiden"), "{e}");
+}
+
+/// A config that names only its task and its policy takes its robot's validated settings;
+/// what it names itself wins, field by field, and arrays are replaced, not merged.
+#[test]
+fn a_config_that_names_only_its_task_and_policy_gets_its_robots_validated_defaults() {
+    let minimal = |kind: &str, extra: &str| {
+        format!(
+            "[task.robot]\nkind = \"{kind}\"\n[[task.train]]\ninitial = {{ seed = 1 }}\n\
+             [cgps.policy]\nhidden = [7]\n{extra}"
+        )
+    };
+    let swimmer = RunConfig::parse(&minimal("swimmer", "")).expect("parses");
+    assert_eq!(swimmer.cgps.iterations, 120);
+    assert_eq!(swimmer.cgps.samples_per_condition, 30);
+    assert_eq!(swimmer.cgps.cost_schedule.initial_scale, 2e3);
+    assert_eq!(swimmer.cgps.duals.initial_lambda, 1.0);
+    assert_eq!(swimmer.cgps.fit.l2, 1e-4);
+    assert_eq!(swimmer.cgps.policy.hidden, vec![7]);
+    assert!(swimmer.cgps.tube.is_none());
+    let walker = RunConfig::parse(&minimal("walker", "")).expect("parses");
+    assert_eq!(walker.cgps.iterations, 50);
+    assert_eq!(walker.cgps.duals.eta, 30.0);
+    assert_eq!(walker.cgps.cost_schedule.factor, 1.0);
+    assert_eq!(walker.cgps.fit.max_iterations, 20);
+    assert!(walker.cgps.tube.is_some_and(|t| t.std_floor == 0.3));
+    // The config's own values win, one field at a time: the rest of the section stays.
+    let own =
+        RunConfig::parse(&minimal("swimmer", "[cgps.duals]\neta = 2.5\n[cgps]\niterations = 3\n"))
+            .expect("parses");
+    assert_eq!((own.cgps.duals.eta, own.cgps.duals.initial_lambda), (2.5, 1.0));
+    assert_eq!((own.cgps.iterations, own.cgps.samples_per_condition), (3, 30));
+    // A typo is still an error, inside a defaulted section too.
+    let typo = RunConfig::parse(&minimal("walker", "[cgps.tube]\nradios = 2\n")).expect_err("typo");
+    assert_eq!(typo.field, "config.cgps.tube.radios", "{typo}");
+    // Defaults never change the library's own: CgpsConfig::default() is untouched.
+    assert_eq!(cgps_core::cgps::CgpsConfig::default().iterations, 50);
+    assert_eq!(cgps_core::cgps::CgpsConfig::default().samples_per_condition, 10);
+}
+
+/// The README's configs are short and lean on the defaults, yet they are the same runs as
+/// the Figure 1 configs whose verdicts docs/RESULTS.md reports.
+#[test]
+fn the_readme_configs_are_the_figure_1_runs() {
+    let parse = |name: &str| {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs").join(name);
+        RunConfig::parse(&std::fs::read_to_string(&path).expect("readable")).expect("parses")
+    };
+    assert_eq!(parse("swimmer.toml").to_toml(), parse("swimmer-10.toml").to_toml());
+    assert_eq!(parse("walker.toml").to_toml(), parse("walker-10.toml").to_toml());
+}
+
+/// Every shipped config in `configs/` (not the tests' own) is presented as working, so each
+/// is listed in docs/RESULTS.md's table of shipped configs with its measured verdict and the
+/// fingerprint of the resolved config it was measured with. A config (or a default) changed
+/// since its verdict was measured no longer matches, and this fails until it is measured
+/// again.
+#[test]
+fn every_shipped_config_has_a_measured_verdict_for_what_it_resolves_to_today() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let results = std::fs::read_to_string(root.join("docs/RESULTS.md")).expect("RESULTS.md");
+    let section = results
+        .split("## Shipped configs")
+        .nth(1)
+        .expect("docs/RESULTS.md has a section \"Shipped configs\"");
+    let rows: Vec<Vec<String>> = section
+        .lines()
+        .take_while(|l| !l.starts_with("## "))
+        .filter(|l| l.starts_with("| `configs/"))
+        .map(|l| l.split('|').map(|c| c.trim().trim_matches('`').to_string()).collect())
+        .collect();
+    let mut listed = 0;
+    for f in shipped().into_iter().filter(|f| !f.parent().is_some_and(|d| d.ends_with("test"))) {
+        let name = format!("configs/{}", f.file_name().and_then(|n| n.to_str()).expect("name"));
+        let row = rows
+            .iter()
+            .find(|r| r.get(1) == Some(&name))
+            .unwrap_or_else(|| panic!("{name} is not in docs/RESULTS.md's shipped configs"));
+        let config =
+            RunConfig::parse(&std::fs::read_to_string(&f).expect("readable")).expect("parses");
+        assert_eq!(
+            row[2],
+            config.fingerprint(),
+            "{name}: its verdict was measured on another resolved config (`cgps config {name}` \
+             prints today's fingerprint)"
+        );
+        let verdict = row[3].to_lowercase();
+        assert!(
+            verdict.starts_with("solves") || verdict.starts_with("does not solve"),
+            "{name}: the verdict column says \"solves\" or \"does not solve\": {}",
+            row[3]
+        );
+        listed += 1;
+    }
+    assert!(listed >= 6, "swimmer, walker and the four Figure 1 configs");
 }

@@ -13,7 +13,8 @@ use cgps_core::policy::GaussianMlpPolicy;
 use cgps_core::problem::{Problem, Split};
 use serde::Deserialize;
 
-use crate::run_dir::{cost_plot, mean};
+use crate::plot::{Series, Stroke, cost_plot};
+use crate::run_dir::mean;
 
 /// Run a method × task grid and write Figure-1-style plots and a results page.
 ///
@@ -144,7 +145,8 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         copy_render(&args.out.join(&entry.name).join("cgps"), &results_dir, &entry.name)?;
         table.push((entry.name.clone(), config_path.clone(), outcomes));
     }
-    let page = results_page(&args, &table);
+    let mut page = results_page(&args, &table);
+    page.push_str(&hand_written(&args.results));
     std::fs::write(&args.results, page)
         .with_context(|| format!("writing {}", args.results.display()))?;
     println!("wrote {}", args.results.display());
@@ -297,32 +299,43 @@ fn judge(
 
 const COLORS: [&str; 4] = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd"];
 
-/// Figure 1's style: the deterministic policy's mean cost per iteration for each method, with
-/// failures clamped to `max_cost`, and the initial example's cost as a flat reference line.
+/// Figure 1's style: the deterministic policy's mean cost per iteration for each method on
+/// the training conditions (solid) and, where the task has them, the held-out ones (dotted),
+/// with failures clamped to `max_cost` and marked, and the initial example's cost as a flat
+/// dashed reference line.
 fn figure(task: &str, outcomes: &[Outcome], max_cost: f64) -> String {
-    let mut series: Vec<(String, String, Vec<f64>)> = outcomes
-        .iter()
-        .zip(COLORS.iter().cycle())
-        .map(|(o, color)| {
-            let costs = o.records.iter().map(|r| mean(&r.cost_policy).min(max_cost)).collect();
-            (o.method.name().to_string(), color.to_string(), costs)
-        })
-        .collect();
-    let length = series.iter().map(|s| s.2.len()).max().unwrap_or(0);
-    if let Some(reference) = initial_example_cost(outcomes) {
-        series.push((
-            "initial example".into(),
-            "#7f7f7f".into(),
-            vec![reference.min(max_cost); length],
-        ));
+    let column = |o: &Outcome, cost: fn(&IterationRecord) -> &Vec<f64>| -> Vec<Option<f64>> {
+        o.records.iter().map(|r| (!cost(r).is_empty()).then(|| mean(cost(r)))).collect()
+    };
+    let mut series = Vec::new();
+    for (o, color) in outcomes.iter().zip(COLORS.iter().cycle()) {
+        let held_out = column(o, |r| &r.cost_policy_test);
+        let split = if held_out.iter().any(Option::is_some) { ", train" } else { "" };
+        series.push(Series {
+            name: format!("{}{split}", o.method.name()),
+            color: color.to_string(),
+            stroke: Stroke::Solid,
+            values: column(o, |r| &r.cost_policy),
+        });
+        if held_out.iter().any(Option::is_some) {
+            series.push(Series {
+                name: format!("{}, held out", o.method.name()),
+                color: color.to_string(),
+                stroke: Stroke::Dotted,
+                values: held_out,
+            });
+        }
     }
-    let borrowed: Vec<(&str, &str, Vec<f64>)> =
-        series.iter().map(|(n, c, v)| (n.as_str(), c.as_str(), v.clone())).collect();
-    cost_plot(&borrowed).replacen(
-        "cost per iteration",
-        &format!("{task}: policy cost per iteration"),
-        1,
-    )
+    let length = outcomes.iter().map(|o| o.records.len()).max().unwrap_or(0);
+    if let Some(reference) = initial_example_cost(outcomes) {
+        series.push(Series {
+            name: "initial example".into(),
+            color: "#7f7f7f".into(),
+            stroke: Stroke::Dashed,
+            values: vec![Some(reference); length],
+        });
+    }
+    cost_plot(&format!("{task}: policy cost per iteration"), &series, Some(max_cost))
 }
 
 /// The cost of the initial trajectory distributions: the baselines never change q, so their
@@ -347,6 +360,20 @@ fn copy_render(run: &Path, results: &Path, task: &str) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// The hand-written part of an existing results page, which regeneration keeps: everything
+/// from its first hand-written heading on (empty when the page is new).
+fn hand_written(results: &Path) -> String {
+    let Ok(text) = std::fs::read_to_string(results) else { return String::new() };
+    HAND_WRITTEN_HEADINGS
+        .iter()
+        .filter_map(|h| text.find(&format!("\n{h}")))
+        .min()
+        .map_or(String::new(), |at| text[at..].to_string())
+}
+
+/// The headings of the results page's hand-written sections.
+const HAND_WRITTEN_HEADINGS: [&str; 2] = ["## Shipped configs", "## Discussion"];
 
 fn results_page(args: &Args, table: &[(String, PathBuf, Vec<Outcome>)]) -> String {
     let mut md = String::from(

@@ -5,14 +5,16 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use cgps_coordinator::RunConfig;
+use cgps_core::cgps::{policy_rollout, rollout_cost};
 use cgps_core::policy::GaussianMlpPolicy;
-use cgps_core::sampling::rollout;
-use cgps_core::{PolicyLinearization, Problem, Split};
+use cgps_core::{Problem, Split};
 use cgps_sim::Task;
-use cgps_sim::render::{RenderOptions, svg_animated, svg_still};
+use cgps_sim::render::{RenderOptions, Strip, filmstrip, filmstrip_animated};
+use nalgebra::DVector;
 
 /// Roll out a policy's mean (noise removed) on every condition of a run config's task and
-/// write, per split, an SVG still and an animated SVG of all its rollouts overlaid.
+/// write, per split, a filmstrip still and an animated SVG, one row per condition with its
+/// name, cost, speed and push.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The policy file.
@@ -29,9 +31,18 @@ pub struct Args {
     pub tag: String,
 }
 
-/// Writes `<out>/renders/<tag>-<split>.svg` and `<tag>-<split>-animated.svg` for the training
-/// and (if any) held-out conditions. Conditions whose rollout fails are left out of the
-/// drawing. Blocking (simulates every rollout).
+/// One condition's rollout and what its row says.
+struct Drawn {
+    name: String,
+    states: Vec<DVector<f64>>,
+    cost: f64,
+    warning: Option<String>,
+}
+
+/// Writes `<out>/renders/<tag>-<split>.svg` (the filmstrip) and `<tag>-<split>-animated.svg`
+/// for the training and (if any) held-out conditions, `<split>` being `train` or `test`. A
+/// condition whose rollout fails is drawn at its initial state, marked "rollout failed".
+/// Blocking (simulates every rollout).
 pub fn render_all(
     task: &Task,
     policy: &GaussianMlpPolicy,
@@ -42,35 +53,68 @@ pub fn render_all(
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let options = RenderOptions { seconds_per_state: task.dt(), ..RenderOptions::default() };
     let mut written = Vec::new();
-    for (split, name) in [(Split::Train, "train"), (Split::Test, "test")] {
+    for (split, file_name, row_name) in
+        [(Split::Train, "train", "train"), (Split::Test, "test", "held-out")]
+    {
         let n = task.num_conditions(split);
         if n == 0 {
             continue;
         }
-        let rollouts: Vec<Vec<nalgebra::DVector<f64>>> = (0..n)
-            .filter_map(|i| {
-                let c = task.condition(split, i);
-                rollout(c.dynamics, c.initial.mean(), task.horizon(), &mut |_, x| policy.mean(x))
-                    .ok()
-                    .map(|(xs, _)| xs)
+        let drawn: Vec<Drawn> =
+            (0..n).map(|i| roll_out(task, policy, split, i, row_name)).collect();
+        let dynamics: Vec<_> = (0..n)
+            .map(|i| task.dynamics(split, i))
+            .collect::<Result<_, _>>()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let strips: Vec<Strip<'_>> = drawn
+            .iter()
+            .zip(&dynamics)
+            .map(|(d, dynamics)| Strip {
+                name: d.name.clone(),
+                states: &d.states,
+                terrain: dynamics.terrain(),
+                push: dynamics.push().copied(),
+                cost: Some(d.cost),
+                warning: d.warning.clone(),
             })
             .collect();
-        if rollouts.is_empty() {
-            continue;
-        }
-        let views: Vec<&[nalgebra::DVector<f64>]> = rollouts.iter().map(|r| r.as_slice()).collect();
-        let terrain = task.dynamics(split, 0).map_err(|e| anyhow::anyhow!("{e}"))?.terrain();
-        let still = svg_still(task.model(), terrain, &views, &options)
+        let still = filmstrip(task.model(), &strips, &options)
             .map_err(|e| anyhow::anyhow!("render: {e}"))?;
-        let animated = svg_animated(task.model(), terrain, &views, &options)
+        let animated = filmstrip_animated(task.model(), &strips, &options)
             .map_err(|e| anyhow::anyhow!("render: {e}"))?;
         for (suffix, svg) in [("", still), ("-animated", animated)] {
-            let path = dir.join(format!("{tag}-{name}{suffix}.svg"));
+            let path = dir.join(format!("{tag}-{file_name}{suffix}.svg"));
             std::fs::write(&path, svg).with_context(|| format!("writing {}", path.display()))?;
             written.push(path);
         }
     }
     Ok(written)
+}
+
+/// The policy's mean rollout on condition `i`, its cost (as `cgps eval` reports it) and, if
+/// it fell or failed, the warning its row shows.
+fn roll_out(
+    task: &Task,
+    policy: &GaussianMlpPolicy,
+    split: Split,
+    i: usize,
+    row_name: &str,
+) -> Drawn {
+    let rollout = policy_rollout(task, split, i, policy);
+    let cost = rollout_cost(task, split, i, &rollout);
+    let name = format!("{row_name} {i}");
+    match rollout {
+        Ok((states, actions)) => {
+            let fell = task.success(split, i, &states, &actions).is_ok_and(|r| r.fell);
+            Drawn { name, states, cost, warning: fell.then(|| "fell".to_string()) }
+        }
+        Err(e) => Drawn {
+            name,
+            states: vec![task.condition(split, i).initial.mean().clone()],
+            cost,
+            warning: Some(format!("rollout failed: {e}")),
+        },
+    }
 }
 
 /// Renders and prints the files written.
@@ -89,4 +133,54 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("{}", p.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use cgps_core::policy::PolicyConfig;
+    use cgps_core::rng::{StreamPurpose, stream};
+    use cgps_sim::{ConditionSpec, TaskSpec};
+
+    use super::*;
+
+    #[test]
+    fn render_all_writes_a_still_and_an_animation_per_split_with_a_row_per_condition() {
+        let mut spec = TaskSpec::swimmer_default();
+        spec.train = vec![ConditionSpec::default(); 2];
+        spec.test = vec![ConditionSpec::default()];
+        spec.horizon = Some(30);
+        let task = spec.build().expect("task");
+        let mut rng = stream(1, 0, 0, StreamPurpose::PolicyInit);
+        let (n, m) = (Problem::state_dim(&task), task.model().action_dim());
+        let policy =
+            GaussianMlpPolicy::new(&PolicyConfig::default(), n, m, task.policy_inputs(), &mut rng)
+                .expect("policy");
+        let out = std::env::temp_dir().join(format!("cgps-render-all-{}", std::process::id()));
+        let written = render_all(&task, &policy, &out, "iter003").expect("render");
+        let names: Vec<String> = written
+            .iter()
+            .map(|p| {
+                p.strip_prefix(out.join("renders")).expect("in renders/").display().to_string()
+            })
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "iter003-train.svg",
+                "iter003-train-animated.svg",
+                "iter003-test.svg",
+                "iter003-test-animated.svg"
+            ]
+        );
+        let train = std::fs::read_to_string(&written[0]).expect("read");
+        let test = std::fs::read_to_string(&written[2]).expect("read");
+        std::fs::remove_dir_all(&out).expect("clean up");
+        for (svg, rows) in [(&train, &["train 0", "train 1"][..]), (&test, &["held-out 0"][..])] {
+            assert_eq!(svg.matches(r#"<tspan font-weight="bold">"#).count(), rows.len());
+            for row in rows {
+                assert!(svg.contains(&format!(r#"<tspan font-weight="bold">{row}</tspan>"#)));
+            }
+            assert_eq!(svg.matches(" · cost ").count(), rows.len(), "every row has its cost");
+        }
+    }
 }

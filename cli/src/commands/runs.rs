@@ -6,7 +6,8 @@ use cgps_proto::pb;
 
 use crate::connect::{CoordinatorArgs, status_error};
 
-/// List the coordinator's runs, newest first: id, state, iterations.
+/// List the coordinator's runs, newest first: id, state, iterations, and for a finished run
+/// whether its policy solves the task (the verdict).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(flatten)]
@@ -26,10 +27,15 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         .await
         .map_err(|s| status_error("list runs", s))?
         .into_inner();
-    println!("{:<40} {:<10} {:>10}  error", "run", "state", "iteration");
+    println!("{:<40} {:<10} {:>11}  {:<10}  error", "run", "state", "iteration", "verdict");
     for r in runs.runs {
+        let verdict = match &r.verdict {
+            Some(v) if v.solved => "solved",
+            Some(_) => "not solved",
+            None => "-",
+        };
         println!(
-            "{:<40} {:<10} {:>4} / {:<4}  {}",
+            "{:<40} {:<10} {:>4} / {:<4}  {verdict:<10}  {}",
             r.run_id,
             state_name(&r),
             r.completed_iterations,

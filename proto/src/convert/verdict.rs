@@ -74,8 +74,7 @@ impl TryFrom<pb::Verdict> for Verdict {
             .into_iter()
             .enumerate()
             .map(|(k, c)| {
-                ConditionVerdict::try_from(c)
-                    .map_err(|e| e.within(&format!("conditions[{k}]")))
+                ConditionVerdict::try_from(c).map_err(|e| e.within(&format!("conditions[{k}]")))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let verdict = Self { iteration: v.iteration, criterion: v.criterion, conditions };
