@@ -134,3 +134,49 @@ fn bad_inputs_are_typed_errors() {
     let not_psd = -DMatrix::<f64>::identity(6, 6);
     crate::assert_err!(eq8::solve(&q, &not_psd, 0.5), CoreError::NotPositiveDefinite { .. });
 }
+
+/// Eq. 8 with Q = s·I and M = [[2, 1], [1, 2]] has the closed form A = V diag(a) Vᵀ, where V
+/// holds M's eigenvectors (1, 1)/√2 and (1, −1)/√2 and a_i is the positive root of
+/// s a² + (λ − 1) a − λ m_i = 0 for M's eigenvalues m = (3, 1). The solver must reach it to
+/// round-off at every scale from 1e-300 to 1e300 of Q, and of M, where the Jacobi sweep's
+/// sums of squares overflow or underflow (a regression: at s = 1e154 it returned √(2/s)·I).
+#[test]
+fn eq8_matches_its_closed_form_at_every_scale_from_1e_minus_300_to_1e300() {
+    let root = |s: f64, lambda: f64, m: f64| {
+        // The root without cancellation: for λ ≥ 1 from the product of the roots.
+        let d = ((lambda - 1.0) * (lambda - 1.0) + 4.0 * s * lambda * m).sqrt();
+        if lambda <= 1.0 {
+            ((1.0 - lambda) + d) / (2.0 * s)
+        } else {
+            2.0 * lambda * m / ((lambda - 1.0) + d)
+        }
+    };
+    let m = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
+    let v = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, -1.0]) / 2f64.sqrt();
+    let mut checked = 0;
+    for exponent in (-300..=300).step_by(25).chain([-154, 154, -155, 155]) {
+        let scale = 10f64.powi(exponent);
+        for lambda in [0.0, 0.5, 1.0, 10.0] {
+            // Q = s·I with M fixed, and Q = I with M = s·M₀ (for λ > 0 M matters).
+            for (q_scale, m_scale) in [(scale, 1.0), (1.0, scale)] {
+                let q = DMatrix::identity(2, 2) * q_scale;
+                let mm = &m * m_scale;
+                let a = eq8::solve(&q, &mm, lambda).unwrap_or_else(|e| {
+                    panic!("Q = {q_scale:e} I, M scaled by {m_scale:e}, λ = {lambda}: {e}")
+                });
+                let values = [root(q_scale, lambda, 3.0 * m_scale), root(q_scale, lambda, m_scale)];
+                let expected =
+                    &v * DMatrix::from_diagonal(&DVector::from_row_slice(&values)) * v.transpose();
+                // Entrywise, since a Frobenius norm's squares would under- or overflow here.
+                let error = (&a - &expected).amax() / expected.amax();
+                assert!(
+                    error < 1e-13,
+                    "Q = {q_scale:e} I, M scaled by {m_scale:e}, λ = {lambda}: relative error \
+                     {error:e}\nA = {a}expected {expected}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, (25 + 4) * 4 * 2);
+}

@@ -64,12 +64,18 @@ fn shortened_swimmer_run_lowers_policy_cost_and_kl() {
     let recorded = last["cost_policy"].as_array().expect("cost_policy list");
     assert_eq!(train.len(), recorded.len(), "one eval row per training condition:\n{table}");
     for (row, want) in train.iter().zip(recorded) {
-        assert_eq!(row.len(), 5, "split, condition, cost, velocity, verdict:\n{table}");
+        assert_eq!(
+            row.len(),
+            8,
+            "split, condition, policy cost, q cost, ratio, velocity, fell, task:\n{table}"
+        );
         let cost: f64 = row[2].parse().expect("a cost");
         let want = want.as_f64().expect("a number");
-        assert!((cost - want).abs() <= 1e-5 * want.abs().max(1.0), "eval {cost} vs run {want}");
-        let _velocity: f64 = row[3].parse().expect("a velocity");
-        assert!(["ok", "slow", "fell"].contains(&row[4]), "verdict {:?}", row[4]);
+        // The table prints four decimals.
+        assert!((cost - want).abs() <= 1e-4 + 1e-5 * want.abs(), "eval {cost} vs run {want}");
+        let _velocity: f64 = row[5].parse().expect("a velocity");
+        assert!(["no", "yes"].contains(&row[6]), "fell {:?}", row[6]);
+        assert!(["passed", "slow", "fell"].contains(&row[7]), "task {:?}", row[7]);
     }
 }
 
@@ -101,7 +107,11 @@ fn experiment_writes_plot_and_results_page() {
     assert!(page.contains("| smoke | cgps |"), "{page}");
     assert!(page.contains("| smoke | dagger |"), "{page}");
     let plot = std::fs::read_to_string(out.path().join("docs/results/smoke.svg")).expect("plot");
-    assert_eq!(plot.matches("<polyline").count(), 3, "cgps, dagger and the initial example");
+    assert_eq!(
+        plot.matches("<polyline").count(),
+        5,
+        "cgps and dagger on training and held-out conditions, and the initial example"
+    );
     assert!(out.path().join("docs/results/smoke-cgps-train.svg").exists(), "CGPS rollout render");
     assert!(Path::new(&out.path().join("runs/smoke/dagger/run/policy.json")).exists());
 }

@@ -64,6 +64,46 @@ pub fn jacobi_eigen(
 
 /// [`jacobi_eigen`] on column-major slices (`v` starts as the identity), `n` specialized.
 fn jacobi_slices<const N: usize>(n: usize, a: &mut [f64], v: &mut [f64]) -> bool {
+    let n = dim::<N>(n);
+    let (a, v) = (&mut a[..n * n], &mut v[..n * n]);
+    // The convergence test sums squares of entries, which overflow above about 1e154 and
+    // underflow below about 1e-154; either makes the test pass before any rotation. A matrix
+    // outside [2⁻³⁰⁰, 2³⁰⁰] is therefore scaled by a power of two first (exact for every entry
+    // that stays a normal number) and scaled back at the end; the rotations do not depend on
+    // the scale. Inside that range nothing is scaled, so the arithmetic is the same as
+    // without this step.
+    let exponent = scale_exponent(a);
+    scale_by_power_of_two(a, -exponent);
+    let converged = sweeps::<N>(n, a, v);
+    scale_by_power_of_two(a, exponent);
+    converged
+}
+
+/// The exponent e with 2^e near the largest |entry|, when that entry is outside
+/// [2⁻³⁰⁰, 2³⁰⁰]; 0 inside it (and for a zero or non-finite matrix).
+fn scale_exponent(a: &[f64]) -> i32 {
+    let largest = a.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    let (low, high) = (2f64.powi(-300), 2f64.powi(300));
+    if largest.is_finite() && largest > 0.0 && !(low..=high).contains(&largest) {
+        largest.log2().floor() as i32
+    } else {
+        0
+    }
+}
+
+/// Multiplies every entry by 2^e, in steps that keep each factor a normal number.
+fn scale_by_power_of_two(a: &mut [f64], e: i32) {
+    let mut left = e;
+    while left != 0 {
+        let step = left.clamp(-1000, 1000);
+        let factor = 2f64.powi(step);
+        a.iter_mut().for_each(|x| *x *= factor);
+        left -= step;
+    }
+}
+
+/// The Jacobi sweeps of [`jacobi_slices`] on a matrix of moderate scale.
+fn sweeps<const N: usize>(n: usize, a: &mut [f64], v: &mut [f64]) -> bool {
     const MAX_SWEEPS: usize = 60;
     let n = dim::<N>(n);
     let (a, v) = (&mut a[..n * n], &mut v[..n * n]);
