@@ -96,12 +96,7 @@ pub fn svg_animated(
     rollouts: &[&[DVector<f64>]],
     options: &RenderOptions,
 ) -> Result<String> {
-    let strips: Vec<Strip<'_>> = rollouts
-        .iter()
-        .enumerate()
-        .map(|(k, xs)| Strip::new(format!("rollout {k}"), xs, terrain))
-        .collect();
-    filmstrip_animated(model, &strips, options)
+    filmstrip_animated(model, &Strip::numbered(rollouts, terrain), options)
 }
 
 /// One link as a line whose end points move through `segments` (one per key time).

@@ -76,12 +76,7 @@ pub fn svg_still(
     rollouts: &[&[DVector<f64>]],
     options: &RenderOptions,
 ) -> Result<String> {
-    let strips: Vec<Strip<'_>> = rollouts
-        .iter()
-        .enumerate()
-        .map(|(k, xs)| Strip::new(format!("rollout {k}"), xs, terrain))
-        .collect();
-    filmstrip(model, &strips, options)
+    filmstrip(model, &Strip::numbered(rollouts, terrain), options)
 }
 
 /// The opacity of the pose at state `t` of `0..=last`: 0.2 at the start, 1 at the end.

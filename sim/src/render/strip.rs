@@ -32,6 +32,15 @@ impl<'a> Strip<'a> {
         Self { name: name.into(), states, terrain, push: None, cost: None, warning: None }
     }
 
+    /// One row per rollout on the same ground, named "rollout k".
+    pub fn numbered(rollouts: &[&'a [DVector<f64>]], terrain: &'a Terrain) -> Vec<Self> {
+        rollouts
+            .iter()
+            .enumerate()
+            .map(|(k, xs)| Self::new(format!("rollout {k}"), xs, terrain))
+            .collect()
+    }
+
     /// The root's mean forward velocity over the rollout, m/s (0 for a single state).
     pub(super) fn mean_velocity(&self, dt: f64) -> f64 {
         let last = self.states.len() - 1;
