@@ -24,7 +24,6 @@ use serde::{Deserialize, Serialize};
 use crate::demo::{DemoPolicyParams, demo_rollout};
 use crate::error::{Result, invalid};
 use crate::spec::RobotSpec;
-use crate::subspace::{ActionSubspace, PenalizedCost, SubspaceParams, track_in_subspace};
 use crate::task::Task;
 
 /// Settings of the initialization.
@@ -51,10 +50,6 @@ pub struct InitParams {
     /// (`crate::demo::demo_policy_data`). Default none: the first fit starts from random
     /// weights.
     pub demo_policy: Option<DemoPolicyParams>,
-    /// Walker: keep the initial trajectories' torques in the affine subspace of this dimension
-    /// that best fits the demonstration's ([`crate::subspace`]): what a policy with fewer hidden
-    /// units than torques can reproduce. Default none.
-    pub action_subspace: Option<SubspaceParams>,
 }
 
 impl Default for InitParams {
@@ -67,7 +62,6 @@ impl Default for InitParams {
             tracking_state_weight: 1.0,
             tracking_action_weight: 1e-3,
             demo_policy: None,
-            action_subspace: None,
         }
     }
 }
@@ -176,12 +170,11 @@ impl Task {
         &self,
         done: impl Fn(usize, &InitialTrajectory, f64) + Sync,
     ) -> Result<Vec<TrajectoryDistribution>> {
-        let subspace = self.init_subspace()?;
         (0..self.spec().train.len())
             .into_par_iter()
             .map(|i| {
                 let start = std::time::Instant::now();
-                let init = self.initial_trajectory_in(i, subspace.as_ref())?;
+                let init = self.initial_trajectory(i)?;
                 done(i, &init, start.elapsed().as_secs_f64());
                 Ok(init.q)
             })
@@ -190,24 +183,6 @@ impl Task {
 
     /// The initialization of training condition `i` (see the module documentation).
     pub fn initial_trajectory(&self, i: usize) -> Result<InitialTrajectory> {
-        self.initial_trajectory_in(i, self.init_subspace()?.as_ref())
-    }
-
-    /// `[task.init.action_subspace]`'s subspace, if the walker's initialization asks for one
-    /// (it is fitted to every condition's demonstration, so it is computed once for all).
-    fn init_subspace(&self) -> Result<Option<ActionSubspace>> {
-        match (&self.spec().init.action_subspace, &self.spec().robot) {
-            (Some(sub), RobotSpec::Walker(_)) => Ok(Some(self.demo_subspace(sub.dimension)?)),
-            _ => Ok(None),
-        }
-    }
-
-    /// [`Task::initial_trajectory`] with the subspace of [`Task::init_subspace`].
-    fn initial_trajectory_in(
-        &self,
-        i: usize,
-        subspace: Option<&ActionSubspace>,
-    ) -> Result<InitialTrajectory> {
         let params = &self.spec().init;
         let horizon = self.spec().horizon();
         let dynamics = self.dynamics(Split::Train, i)?;
@@ -249,32 +224,10 @@ impl Task {
                     w_x: params.tracking_state_weight,
                     w_u: params.tracking_action_weight,
                 };
-                let (solution, penalized) = match params.action_subspace.as_ref().zip(subspace) {
-                    None => (ilqg::optimize(dynamics, &tracking, x0, &demo.u, &params.ilqg)?, None),
-                    Some((sub, subspace)) => {
-                        let solution = track_in_subspace(
-                            dynamics,
-                            &tracking,
-                            x0,
-                            &demo.u,
-                            subspace,
-                            sub,
-                            &params.ilqg,
-                        )?;
-                        // q's covariance from the largest weight's cost (the last stage's, as
-                        // the weights rise): its actions spread little outside the subspace
-                        // (about 1/(2w) in scaled torque²). The spec's check keeps a weight.
-                        let weight = sub.penalty_weights.iter().copied().fold(0.0, f64::max);
-                        (solution, Some(PenalizedCost { base: &tracking, subspace, weight }))
-                    }
-                };
-                let q_cost: &dyn Cost = match &penalized {
-                    Some(p) => p,
-                    None => &tracking,
-                };
+                let solution = ilqg::optimize(dynamics, &tracking, x0, &demo.u, &params.ilqg)?;
                 let q = trajopt::max_entropy_distribution(
                     dynamics,
-                    q_cost,
+                    &tracking,
                     initial,
                     &solution.x,
                     &solution.u,
@@ -283,16 +236,5 @@ impl Task {
                 Ok(InitialTrajectory { q, solution, demo_x: demo.x })
             }
         }
-    }
-
-    /// The affine subspace of `dimension` that best fits the demonstration's torques, scaled by
-    /// the torque limits, over every training condition's rollout.
-    pub fn demo_subspace(&self, dimension: usize) -> Result<ActionSubspace> {
-        let horizon = self.spec().horizon();
-        let mut torques = vec![];
-        for i in 0..self.spec().train.len() {
-            torques.extend(demo_rollout(self, Split::Train, i, horizon)?.u);
-        }
-        ActionSubspace::fit(&torques, &self.model().torque_limits(), dimension)
     }
 }

@@ -33,7 +33,6 @@ pub mod push;
 pub mod render;
 pub mod robots;
 pub mod spec;
-pub mod subspace;
 pub mod task;
 pub mod terrain;
 mod verdict;

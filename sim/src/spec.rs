@@ -235,9 +235,6 @@ impl TaskSpec {
             if self.init.demo_policy.is_some() {
                 return Err(invalid("init.demo_policy", "the swimmer has no demonstration"));
             }
-            if self.init.action_subspace.is_some() {
-                return Err(invalid("init.action_subspace", "the swimmer has no demonstration"));
-            }
         }
         if self.stance_frame && !self.gait_features {
             return Err(invalid("stance_frame", "needs gait_features = true (the stance leg)"));
@@ -294,10 +291,6 @@ impl TaskSpec {
         }
         self.demo.validate()?;
         self.init.validate()?;
-        if let (Some(sub), RobotSpec::Walker(_)) = (&self.init.action_subspace, &self.robot) {
-            // The walker's six joint torques.
-            sub.validate(6)?;
-        }
         Ok(())
     }
 }
