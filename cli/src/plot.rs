@@ -128,12 +128,7 @@ impl Axis {
 
 /// The smallest 1, 2 or 5 × 10^k at least `v` (`v` > 0).
 pub fn nice_step(v: f64) -> f64 {
-    let base = 10f64.powf(v.log10().floor());
-    [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * base)
-        .find(|s| *s >= v * (1.0 - 1e-9))
-        .unwrap_or(10.0 * base)
+    one_two_five(v, true)
 }
 
 /// The 1-2-5 value at or below `v` (`up`: at or above), `v` > 0.

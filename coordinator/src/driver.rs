@@ -345,7 +345,7 @@ async fn publish_verdict(
     cgps: Cgps,
 ) -> Result<Cgps, (Option<Cgps>, CoordinatorError)> {
     let iteration = cgps.iteration();
-    if handle.status().verdict().is_some_and(|v| v.iteration == iteration) {
+    if handle.verdict_iteration() == Some(iteration) {
         return Ok(cgps);
     }
     let task = task.clone();

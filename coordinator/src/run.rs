@@ -101,6 +101,11 @@ impl RunHandle {
         self.lock().state
     }
 
+    /// The iteration of the published verdict's policy, if the run has one.
+    pub fn verdict_iteration(&self) -> Option<u64> {
+        self.lock().verdict().map(|v| v.iteration)
+    }
+
     /// The event that would be published next with `kind` (not yet published).
     pub fn next_event(&self, kind: EventKind) -> RunEvent {
         RunEvent { sequence: self.lock().events.len() as u64, unix_ms: now_ms(), kind }

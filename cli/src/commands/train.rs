@@ -28,8 +28,9 @@ use crate::telemetry::{self, LogFormat};
 /// events.jsonl, policy.json, verdict.json, cost.svg and rollout renders. It ends with the
 /// final policy's task test on every training and held-out condition: a run that finished
 /// has done its iterations, the verdict says whether its policy works. Exit status: 0 when
-/// the run finished, 1 when it failed, 3 with --require-success when the policy fails. Running the same command again
-/// with the same --out resumes an interrupted run from its last checkpoint.
+/// the run finished, 1 when it failed, 3 with --require-success when the policy fails.
+/// Running the same command again with the same --out resumes an interrupted run from its
+/// last checkpoint.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The run config (see configs/).
