@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use cgps_core::cgps::{Cgps, IterationRecord, TrajectoryResult};
-use cgps_core::fit::FitParams;
 use cgps_core::{Problem, Split};
 use cgps_sim::Task;
+use cgps_sim::start::{StartEvent, start_run};
 use tracing::Instrument;
 
 use crate::checkpoint;
@@ -95,57 +95,32 @@ async fn build_task(handle: &RunHandle) -> Result<Arc<Task>, CoordinatorError> {
         .await?
 }
 
-/// Line 1 of Algorithm 1: the initial trajectory distributions and the fresh policy, fitted
-/// to the demonstration first if the task asks for it (`[task.init.demo_policy]`).
+/// Line 1 of Algorithm 1, as the task starts its runs ([`cgps_sim::start::start_run`]).
 async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, CoordinatorError> {
     let task = task.clone();
-    let mut config = handle.config.cgps.clone();
-    if let Some(mirror) = task.policy_mirror() {
-        // `[task] stance_frame`: the policy sees the legs in the stance frame.
-        config.policy.mirror = Some(mirror);
-    }
+    let config = handle.config.cgps.clone();
     blocking(move || {
-        let task_error = |e: cgps_sim::SimError| CoordinatorError::Task(e.to_string());
-        let (n, m, inputs) = (task.state_dim(), task.action_dim(), task.policy_inputs());
-        let initial_trajectories = || {
-            let count = task.spec().train.len();
-            task.initial_trajectories(|i, init, seconds| {
+        start_run(&task, config, &|event| match event {
+            StartEvent::InitialTrajectory { condition, of, init, seconds } => tracing::info!(
+                condition,
+                of,
+                ddp_cost = init.solution.cost,
+                ddp_iterations = init.solution.iterations,
+                seconds,
+                "initial trajectory optimized"
+            ),
+            StartEvent::DemoFit { samples, report, train_cost, follow_policy, seconds } => {
                 tracing::info!(
-                    condition = i,
-                    of = count,
-                    ddp_cost = init.solution.cost,
-                    ddp_iterations = init.solution.iterations,
+                    samples,
+                    loss = report.loss_after,
                     seconds,
-                    "initial trajectory optimized"
-                );
-            })
-            .map_err(task_error)
-        };
-        let Some(p) = &task.spec().init.demo_policy else {
-            let initial = initial_trajectories()?;
-            return Ok(Cgps::new(config, initial, n, m, inputs)?);
-        };
-        let data = cgps_sim::demo::demo_policy_data(&task, p).map_err(task_error)?;
-        let params = FitParams { max_iterations: p.fit_iterations, ..config.fit.clone() };
-        let (cgps, report) = if p.follow_policy {
-            // The q_i follow the fitted policy, so the demonstration's tracked q_i are not needed.
-            Cgps::from_fitted_policy(config, &*task, inputs, &data, &params)?
-        } else {
-            let initial = initial_trajectories()?;
-            let mut cgps = Cgps::new(config, initial, n, m, inputs)?;
-            let report = cgps.pretrain_policy(&data, &params)?;
-            (cgps, report)
-        };
-        let evaluation = cgps.evaluate(&*task)?;
-        tracing::info!(
-            samples = data.len(),
-            loss = report.loss_after,
-            seconds = report.seconds,
-            cost_train = ?evaluation.train_cost,
-            follow_policy = p.follow_policy,
-            "policy fitted to the demonstration"
-        );
-        Ok(cgps)
+                    cost_train = ?train_cost,
+                    follow_policy,
+                    "policy fitted to the demonstration"
+                )
+            }
+        })
+        .map_err(|e| CoordinatorError::Task(e.to_string()))
     })
     .await?
 }
@@ -156,12 +131,9 @@ fn step(
     task: &dyn Problem,
     results: Vec<TrajectoryResult>,
 ) -> Result<IterationRecord, CoordinatorError> {
-    cgps.apply_results(results)?;
-    let fit = cgps.update_policy()?;
-    tracing::info!(samples = fit.samples, loss = fit.loss_after, "policy fitted");
-    cgps.update_duals()?;
-    let evaluation = cgps.evaluate(task)?;
-    Ok(cgps.finish_iteration(evaluation)?.clone())
+    let record = cgps.complete_iteration(results, task)?;
+    tracing::info!(loss = record.fit_loss, "policy fitted");
+    Ok(record)
 }
 
 fn mean(v: &[f64]) -> f64 {

@@ -9,7 +9,7 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use cgps_core::cgps::{TrajectoryJob, TrajectoryResult};
+use cgps_core::cgps::{TrajectoryJob, TrajectoryResult, ValidJob};
 use cgps_proto::pb;
 use futures::stream::{FuturesUnordered, StreamExt};
 use tokio::sync::watch;
@@ -59,10 +59,10 @@ impl Scheduler {
         &self,
         run_id: &str,
         task_spec_json: &Arc<String>,
-        jobs: Vec<TrajectoryJob>,
+        jobs: Vec<ValidJob>,
         cancel: &mut watch::Receiver<bool>,
     ) -> Result<Vec<TrajectoryResult>, CoordinatorError> {
-        let jobs: Vec<Arc<TrajectoryJob>> = jobs.into_iter().map(Arc::new).collect();
+        let jobs: Vec<Arc<ValidJob>> = jobs.into_iter().map(Arc::new).collect();
         let mut results: Vec<Option<TrajectoryResult>> = vec![None; jobs.len()];
         let mut remaining = jobs.len();
         let mut queue: VecDeque<(usize, u32)> = (0..jobs.len()).map(|i| (i, 0)).collect();
@@ -157,7 +157,7 @@ impl Scheduler {
         lease: Lease,
         run_id: &str,
         task_spec_json: Arc<String>,
-        job: Arc<TrajectoryJob>,
+        job: Arc<ValidJob>,
         attempt: u32,
     ) -> impl std::future::Future<Output = Outcome> + use<> {
         let span = tracing::info_span!(
@@ -183,7 +183,10 @@ impl Scheduler {
             // Converting a walker job is a copy of 2 MB (about 0.15 ms): done here, per attempt
             // (retries are rare), since a hop to the blocking pool and back costs more than
             // the copy on a loaded machine.
-            let wire = pb::TrajectoryJob::from(job.as_ref());
+            let wire = match pb::TrajectoryJob::try_from(&**job) {
+                Ok(w) => w,
+                Err(e) => return Outcome::Fatal(format!("cannot encode the job: {e}")),
+            };
             let mut request = tonic::Request::new(pb::OptimizeTrajectoryRequest {
                 key: Some(key),
                 task_spec_json: task_spec_json.as_ref().clone(),

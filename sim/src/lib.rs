@@ -33,6 +33,7 @@ pub mod push;
 pub mod render;
 pub mod robots;
 pub mod spec;
+pub mod start;
 pub mod task;
 pub mod terrain;
 mod verdict;

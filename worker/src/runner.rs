@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::hash::{DefaultHasher, Hash, Hasher};
 use std::sync::{Arc, Mutex};
 
-use cgps_core::cgps::{TrajectoryJob, TrajectoryResult, run_job};
+use cgps_core::cgps::{TrajectoryResult, ValidJob, run_job};
 use cgps_core::{CoreError, Problem, Split};
 use cgps_sim::{Task, TaskSpec};
 
@@ -31,7 +31,7 @@ pub enum JobError {
 /// Runs one job given its task spec; implementations must be deterministic in the job.
 pub trait JobRunner: Send + Sync + 'static {
     /// Runs `job` on the training condition `job.condition` of the task `task_spec_json`.
-    fn run(&self, task_spec_json: &str, job: &TrajectoryJob) -> Result<TrajectoryResult, JobError>;
+    fn run(&self, task_spec_json: &str, job: &ValidJob) -> Result<TrajectoryResult, JobError>;
 }
 
 /// How many built tasks a worker keeps; a worker usually serves one or two runs at a time.
@@ -77,7 +77,7 @@ impl SimRunner {
 }
 
 impl JobRunner for SimRunner {
-    fn run(&self, task_spec_json: &str, job: &TrajectoryJob) -> Result<TrajectoryResult, JobError> {
+    fn run(&self, task_spec_json: &str, job: &ValidJob) -> Result<TrajectoryResult, JobError> {
         let task = self.task(task_spec_json)?;
         let conditions = task.num_conditions(Split::Train);
         if job.condition >= conditions {

@@ -4,7 +4,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use cgps_core::cgps::TrajectoryJob;
+use cgps_core::cgps::ValidJob;
 use cgps_proto::pb::{self, worker_server::Worker};
 use cgps_proto::{FieldError, core_error_status, trace_context};
 use tokio::sync::Semaphore;
@@ -146,7 +146,7 @@ impl WorkerService {
             let _permit = permit;
             let _running = running;
             span.in_scope(|| {
-                let job: TrajectoryJob =
+                let job: ValidJob =
                     wire.try_into().map_err(|e: FieldError| e.within("job"))?;
                 if job.iteration != key.iteration || job.condition != key.condition as usize {
                     return Err(FieldError::new(

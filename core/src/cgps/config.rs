@@ -3,8 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Algorithm;
-use super::baselines::BaselineParams;
-use super::tube::TubeParams;
+use super::methods::TubeParams;
 use crate::duals::DualParams;
 use crate::error::{CoreError, Result};
 use crate::fit::FitParams;
@@ -104,4 +103,56 @@ pub(crate) fn prefixed(section: &str, r: Result<()>) -> Result<()> {
         }
         other => other,
     })
+}
+
+/// Parameters of the baselines; unused by CGPS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaselineParams {
+    /// Cost-weighted regression: on-policy rollouts per iteration, over all conditions
+    /// (default 1000, as the paper gave it).
+    pub cwr_rollouts: usize,
+    /// Cost-weighted regression: the temperature τ as a fraction of each condition's spread
+    /// of rollout costs, mean − min (dimensionless, default 0.1). Weights are
+    /// exp(−(c − c_min)/τ).
+    pub cwr_temperature: f64,
+    /// DAGGER: on-policy rollouts per condition and iteration added to the dataset
+    /// (default 10).
+    pub dagger_rollouts: usize,
+    /// DAGGER: the ridge ε·I added to S_t when weighting a state by its probability under
+    /// q(x_t), so that a deterministic initial state has a usable density (default 1e-6).
+    pub dagger_state_ridge: f64,
+}
+
+impl Default for BaselineParams {
+    fn default() -> Self {
+        Self {
+            cwr_rollouts: 1000,
+            cwr_temperature: 0.1,
+            dagger_rollouts: 10,
+            dagger_state_ridge: 1e-6,
+        }
+    }
+}
+
+impl BaselineParams {
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, reason: &str| {
+            Err(CoreError::InvalidParameter { name: name.into(), reason: reason.into() })
+        };
+        if self.cwr_rollouts == 0 {
+            return bad("cwr_rollouts", "must be at least 1");
+        }
+        if !(self.cwr_temperature.is_finite() && self.cwr_temperature > 0.0) {
+            return bad("cwr_temperature", "must be a finite value > 0");
+        }
+        if self.dagger_rollouts == 0 {
+            return bad("dagger_rollouts", "must be at least 1");
+        }
+        if !(self.dagger_state_ridge.is_finite() && self.dagger_state_ridge > 0.0) {
+            return bad("dagger_state_ridge", "must be a finite value > 0");
+        }
+        Ok(())
+    }
 }

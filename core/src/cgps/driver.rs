@@ -15,11 +15,7 @@ pub fn run_iteration(cgps: &mut Cgps, problem: &dyn Problem) -> Result<Iteration
         .par_iter()
         .map(|job| run_job(job, problem.condition(Split::Train, job.condition)))
         .collect::<Result<_>>()?;
-    cgps.apply_results(results)?;
-    cgps.update_policy()?;
-    cgps.update_duals()?;
-    let evaluation = cgps.evaluate(problem)?;
-    cgps.finish_iteration(evaluation).cloned()
+    cgps.complete_iteration(results, problem)
 }
 
 /// Runs the remaining iterations, calling `on_record` with each iteration's record (the

@@ -1,12 +1,16 @@
 //! One trajectory job: the self-contained unit of work that a worker runs for one condition.
+//!
+//! A job says what to compute ([`JobWork`]), not which algorithm asked for it: a worker runs
+//! Algorithm 2 or draws rollouts, and every method of [`super::methods`] is expressed as one of
+//! the two.
 
+use std::ops::Deref;
 use std::time::Instant;
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use super::Algorithm;
-use super::baselines::{self, BaselineParams, Rollout};
+use super::rollout::{self, Rollout};
 use crate::check;
 use crate::cost::{Cost, ScaledCost};
 use crate::error::{CoreError, Result};
@@ -18,10 +22,11 @@ use crate::sampling::{self, SampleSource};
 use crate::trajectory::TrajectoryDistribution;
 use crate::trajopt::{self, TrajOptParams, TrajOptReport};
 
-/// Everything a worker needs, besides the task itself, to optimize q_i for one iteration.
+/// Everything a worker needs, besides the task itself, for one condition's work in one
+/// iteration.
 ///
 /// A job is keyed by `(iteration, condition)`; running the same job twice gives bitwise the
-/// same result, because its random stream derives from `(seed, iteration, condition)`.
+/// same result, because its random streams derive from `(seed, iteration, condition)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryJob {
     /// The outer iteration k of Algorithm 1 (0-based).
@@ -30,28 +35,87 @@ pub struct TrajectoryJob {
     pub condition: usize,
     /// The run's seed.
     pub seed: u64,
-    /// The algorithm, which decides whether the policy terms are used.
-    pub algorithm: Algorithm,
     /// q_i before this iteration.
     pub q: TrajectoryDistribution,
-    /// The current policy; `None` before the first policy fit (the job is then unconstrained).
-    pub policy: Option<GaussianMlpPolicy>,
-    /// λ_t of this condition, one per time step.
-    pub lambda: Vec<f64>,
+    /// What to compute.
+    pub work: JobWork,
+}
+
+/// The two kinds of work a job can ask for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobWork {
+    /// Optimize q_i by Algorithm 2, then draw samples of q_i(x_t).
+    Optimize(OptimizeWork),
+    /// Draw rollouts of a policy (or of q_i's controller), leaving q_i unchanged.
+    Rollouts(RolloutWork),
+}
+
+/// Algorithm 2 on q_i, then samples of the optimized q_i.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OptimizeWork {
+    /// The policy terms of the Lagrangian (Eq. 3); `None` optimizes the cost alone, with λ = 0.
+    pub constraint: Option<PolicyConstraint>,
     /// The cost multiplier of this iteration (the cost schedule).
     pub cost_scale: f64,
     /// Iterations of Algorithm 2 to run.
-    pub inner_iterations: usize,
+    pub iterations: usize,
     /// Samples x_ti to draw per time step once q_i is optimized.
     pub samples: usize,
     /// Where the samples come from.
     pub sample_source: SampleSource,
     /// Parameters of Algorithm 2.
     pub traj_opt: TrajOptParams,
-    /// Rollouts to draw (the baselines only).
-    pub rollouts: usize,
-    /// Parameters of the baselines.
-    pub baselines: BaselineParams,
+}
+
+/// The policy and the condition's duals that Algorithm 2 optimizes q_i against.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyConstraint {
+    /// The current policy π_θ.
+    pub policy: GaussianMlpPolicy,
+    /// λ_t of this condition, one per time step.
+    pub lambda: Vec<f64>,
+}
+
+/// Rollouts on the real dynamics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RolloutWork {
+    /// The stochastic policy to roll out; `None` rolls out q_i's own stochastic controller.
+    pub policy: Option<GaussianMlpPolicy>,
+    /// How many rollouts to draw.
+    pub count: usize,
+}
+
+/// A [`TrajectoryJob`] that passed [`TrajectoryJob::validate`]: what [`run_job`] takes, so a
+/// job is checked once on its way in, wherever it comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidJob(TrajectoryJob);
+
+impl Deref for ValidJob {
+    type Target = TrajectoryJob;
+    fn deref(&self) -> &TrajectoryJob {
+        &self.0
+    }
+}
+
+impl ValidJob {
+    /// A job built by the run state from its validated config and checked q_i and policy.
+    pub(crate) fn from_run(job: TrajectoryJob) -> Self {
+        Self(job)
+    }
+
+    /// The job itself.
+    pub fn into_inner(self) -> TrajectoryJob {
+        self.0
+    }
+}
+
+impl TryFrom<TrajectoryJob> for ValidJob {
+    type Error = CoreError;
+    fn try_from(job: TrajectoryJob) -> Result<Self> {
+        job.validate()?;
+        Ok(Self(job))
+    }
 }
 
 /// The result of a [`TrajectoryJob`].
@@ -61,17 +125,17 @@ pub struct TrajectoryResult {
     pub iteration: u64,
     /// The job's condition.
     pub condition: usize,
-    /// The optimized q_i.
+    /// The optimized q_i (q_i unchanged for rollout work).
     pub q: TrajectoryDistribution,
     /// Samples x_ti ~ q_i(x_t): `samples[t]` is n × N, and its column j is sample j at time
-    /// step t (empty for the baselines). The policy targets K_t x_ti + k_t and weights A_t⁻¹
+    /// step t (empty for rollout work). The policy targets K_t x_ti + k_t and weights A_t⁻¹
     /// follow from `q`, so they are not sent.
     pub samples: Vec<DMatrix<f64>>,
-    /// Rollouts (the baselines only; empty for CGPS).
+    /// Rollouts (rollout work only).
     pub rollouts: Vec<Rollout>,
     /// Σ_t ℓ_t of q_i's mean controller (noise removed), unscaled by the cost schedule.
     pub nominal_cost: f64,
-    /// The report of the last Algorithm 2 iteration (`None` for the baselines).
+    /// The report of the last Algorithm 2 iteration (`None` for rollout work).
     pub report: Option<TrajOptReport>,
     /// Where the job's time went.
     pub timings: JobTimings,
@@ -84,59 +148,74 @@ pub struct JobTimings {
     pub traj_opt: f64,
     /// The linearization part of `traj_opt`.
     pub linearize: f64,
-    /// Drawing the samples.
+    /// Drawing the samples or rollouts.
     pub sampling: f64,
     /// The whole job.
     pub total: f64,
 }
 
 impl TrajectoryJob {
-    /// Checks the job against itself: λ has one entry per time step, all finite and ≥ 0, the
-    /// cost scale is positive, the counts are non-zero, and the policy (if any) has q's shape.
+    /// Checks the job against itself, naming a bad field by its path in the job
+    /// (`work.constraint.lambda`, `work.traj_opt.…`): λ has one entry per time step, all
+    /// finite and ≥ 0, the cost scale is positive, the counts are non-zero, and a policy has
+    /// q's shape.
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, reason: String| {
             Err(CoreError::InvalidParameter { name: name.into(), reason })
         };
-        check::count("lambda", &self.lambda, self.q.horizon())?;
-        if let Some(t) = self.lambda.iter().position(|l| !l.is_finite() || *l < 0.0) {
-            return bad(
-                "lambda",
-                format!("lambda[{t}] = {} is not a finite value >= 0", self.lambda[t]),
-            );
+        match &self.work {
+            JobWork::Optimize(w) => {
+                if let Some(c) = &w.constraint {
+                    check::count("work.constraint.lambda", &c.lambda, self.q.horizon())?;
+                    if let Some(t) = c.lambda.iter().position(|l| !l.is_finite() || *l < 0.0) {
+                        return bad(
+                            "work.constraint.lambda",
+                            format!("lambda[{t}] = {} is not a finite value >= 0", c.lambda[t]),
+                        );
+                    }
+                    self.check_policy("work.constraint.policy", &c.policy)?;
+                }
+                if !(w.cost_scale.is_finite() && w.cost_scale > 0.0) {
+                    return bad(
+                        "work.cost_scale",
+                        format!("{} is not a finite value > 0", w.cost_scale),
+                    );
+                }
+                if w.iterations == 0 {
+                    return bad("work.iterations", "must be at least 1".into());
+                }
+                if w.samples == 0 {
+                    return bad("work.samples", "must be at least 1".into());
+                }
+                super::config::prefixed("work.traj_opt", w.traj_opt.validate())
+            }
+            JobWork::Rollouts(w) => {
+                if w.count == 0 {
+                    return bad("work.count", "must be at least 1".into());
+                }
+                match &w.policy {
+                    Some(p) => self.check_policy("work.policy", p),
+                    None => Ok(()),
+                }
+            }
         }
-        if !(self.cost_scale.is_finite() && self.cost_scale > 0.0) {
-            return bad("cost_scale", format!("{} is not a finite value > 0", self.cost_scale));
-        }
-        if self.inner_iterations == 0 {
-            return bad("inner_iterations", "must be at least 1".into());
-        }
-        if self.algorithm.optimizes_trajectories() && self.samples == 0 {
-            return bad("samples", "must be at least 1".into());
-        }
-        if !self.algorithm.optimizes_trajectories() && self.rollouts == 0 {
-            return bad("rollouts", "must be at least 1".into());
-        }
-        if let Some(p) = &self.policy
-            && (p.state_dim() != self.q.state_dim() || p.action_dim() != self.q.action_dim())
-        {
+    }
+
+    fn check_policy(&self, what: &str, p: &GaussianMlpPolicy) -> Result<()> {
+        if p.state_dim() != self.q.state_dim() || p.action_dim() != self.q.action_dim() {
             return Err(CoreError::DimensionMismatch {
-                what: "policy".into(),
+                what: what.into(),
                 expected: format!("{} -> {}", self.q.state_dim(), self.q.action_dim()),
                 got: format!("{} -> {}", p.state_dim(), p.action_dim()),
             });
         }
-        self.baselines.validate()?;
-        self.traj_opt.validate()
+        Ok(())
     }
 }
 
 /// Runs one job on its condition: the whole compute of a worker.
-///
-/// Runs `inner_iterations` of Algorithm 2 on q_i (against the policy when the algorithm is
-/// constrained and a policy exists), then draws the samples of q_i(x_t).
-pub fn run_job(job: &TrajectoryJob, condition: Condition<'_>) -> Result<TrajectoryResult> {
+pub fn run_job(job: &ValidJob, condition: Condition<'_>) -> Result<TrajectoryResult> {
     let start = Instant::now();
-    job.validate()?;
     let (n, m) = (job.q.state_dim(), job.q.action_dim());
     if condition.dynamics.state_dim() != n || condition.dynamics.action_dim() != m {
         return Err(CoreError::DimensionMismatch {
@@ -149,21 +228,28 @@ pub fn run_job(job: &TrajectoryJob, condition: Condition<'_>) -> Result<Trajecto
             ),
         });
     }
-    if !job.algorithm.optimizes_trajectories() {
-        return run_rollout_job(job, condition, start);
+    match &job.work {
+        JobWork::Optimize(w) => optimize(job, w, condition, start),
+        JobWork::Rollouts(w) => rollouts(job, w, condition, start),
     }
-    let cost = ScaledCost { inner: condition.cost, scale: job.cost_scale };
-    let policy: Option<&dyn PolicyLinearization> = match (job.algorithm.constrained(), &job.policy)
-    {
-        (true, Some(p)) => Some(p),
-        _ => None,
-    };
+}
+
+/// `iterations` of Algorithm 2 on q_i (against the policy when the work has a constraint),
+/// then the samples of q_i(x_t).
+fn optimize(
+    job: &TrajectoryJob,
+    work: &OptimizeWork,
+    condition: Condition<'_>,
+    start: Instant,
+) -> Result<TrajectoryResult> {
+    let cost = ScaledCost { inner: condition.cost, scale: work.cost_scale };
     let zeros;
-    let lambda: &[f64] = if policy.is_some() {
-        &job.lambda
-    } else {
-        zeros = vec![0.0; job.lambda.len()];
-        &zeros
+    let (policy, lambda): (Option<&dyn PolicyLinearization>, &[f64]) = match &work.constraint {
+        Some(c) => (Some(&c.policy), &c.lambda),
+        None => {
+            zeros = vec![0.0; job.q.horizon()];
+            (None, &zeros)
+        }
     };
 
     let mut rng = rng::stream(
@@ -176,14 +262,14 @@ pub fn run_job(job: &TrajectoryJob, condition: Condition<'_>) -> Result<Trajecto
     let mut report = None;
     let mut timings = JobTimings::default();
     let traj_start = Instant::now();
-    for _ in 0..job.inner_iterations {
+    for _ in 0..work.iterations {
         let (next, r) = trajopt::optimize_iteration(
             &q,
             condition.dynamics,
             &cost,
             policy,
             lambda,
-            &job.traj_opt,
+            &work.traj_opt,
             &mut rng,
         )?;
         timings.linearize += r.timings.linearization;
@@ -191,7 +277,7 @@ pub fn run_job(job: &TrajectoryJob, condition: Condition<'_>) -> Result<Trajecto
         report = Some(r);
     }
     timings.traj_opt = traj_start.elapsed().as_secs_f64();
-    let report = report.ok_or_else(|| CoreError::Empty { what: "inner iterations".into() })?;
+    let report = report.ok_or_else(|| CoreError::Empty { what: "work.iterations".into() })?;
 
     let sample_start = Instant::now();
     let mut sample_rng =
@@ -199,8 +285,8 @@ pub fn run_job(job: &TrajectoryJob, condition: Condition<'_>) -> Result<Trajecto
     let samples = sampling::sample_states(
         &q,
         condition.dynamics,
-        job.sample_source,
-        job.samples,
+        work.sample_source,
+        work.samples,
         &mut sample_rng,
     )?;
     timings.sampling = sample_start.elapsed().as_secs_f64();
@@ -219,20 +305,21 @@ pub fn run_job(job: &TrajectoryJob, condition: Condition<'_>) -> Result<Trajecto
     })
 }
 
-/// The job of a baseline: rollouts of the policy (or, for DAGGER before any policy exists,
-/// of the oracle q), with q passed through unchanged.
-fn run_rollout_job(
+/// Rollouts of the policy, or of q_i's controller when the work names none, with q_i passed
+/// through unchanged.
+fn rollouts(
     job: &TrajectoryJob,
+    work: &RolloutWork,
     condition: Condition<'_>,
     start: Instant,
 ) -> Result<TrajectoryResult> {
     let mut rng =
         rng::stream(job.seed, job.iteration, job.condition as u64, StreamPurpose::Baseline);
-    let rollouts = match &job.policy {
+    let rollouts = match &work.policy {
         Some(policy) => {
-            baselines::policy_rollouts(policy, condition, job.q.horizon(), job.rollouts, &mut rng)
+            rollout::policy_rollouts(policy, condition, job.q.horizon(), work.count, &mut rng)
         }
-        None => baselines::oracle_rollouts(&job.q, condition, job.rollouts, &mut rng),
+        None => rollout::controller_rollouts(&job.q, condition, work.count, &mut rng),
     };
     if rollouts.is_empty() {
         return Err(CoreError::Dynamics {
@@ -256,5 +343,5 @@ fn run_rollout_job(
 /// Σ_t ℓ_t(x̂_t, û_t): the cost of q's nominal trajectory, which is the rollout of its mean
 /// controller after the line search.
 pub fn nominal_cost(q: &TrajectoryDistribution, cost: &dyn Cost) -> f64 {
-    q.x_hat().iter().zip(q.u_hat()).enumerate().map(|(t, (x, u))| cost.value(t, x, u)).sum()
+    rollout::trajectory_cost(cost, q.x_hat(), q.u_hat())
 }

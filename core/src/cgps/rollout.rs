@@ -1,9 +1,17 @@
-//! The deterministic policy's rollouts and their cost: how every method's policy is judged.
+//! Rollouts on the real dynamics and their cost: the stochastic rollouts that rollout work
+//! draws, and the deterministic policy's rollout by which every method's policy is judged.
 
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::cost::Cost;
 use crate::error::Result;
+use crate::policy::GaussianMlpPolicy;
 use crate::policy_linearization::PolicyLinearization;
-use crate::problem::{Problem, Split};
+use crate::problem::{Condition, Problem, Split};
+use crate::rng::Rng;
 use crate::sampling;
+use crate::trajectory::TrajectoryDistribution;
 
 /// The cost reported for a policy rollout that failed (the simulator diverged or produced
 /// non-finite states): the "clamped to the maximum cost" of the paper's Figure 1. Finite, so
@@ -43,10 +51,77 @@ pub fn rollout_cost(
     let c = problem.condition(split, i);
     match rollout {
         Ok((xs, us)) => {
-            let total: f64 =
-                xs.iter().zip(us).enumerate().map(|(t, (x, u))| c.cost.value(t, x, u)).sum();
+            let total = trajectory_cost(c.cost, xs, us);
             if total.is_finite() { total.min(FAILED_ROLLOUT_COST) } else { FAILED_ROLLOUT_COST }
         }
         Err(_) => FAILED_ROLLOUT_COST,
     }
+}
+
+/// Σ_t ℓ_t(x_t, u_t) of a trajectory's states and actions, unscaled.
+pub fn trajectory_cost(cost: &dyn Cost, states: &[DVector<f64>], actions: &[DVector<f64>]) -> f64 {
+    states.iter().zip(actions).enumerate().map(|(t, (x, u))| cost.value(t, x, u)).sum()
+}
+
+/// One rollout: T states, the T actions taken, and its total (unscaled) cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rollout {
+    /// x_0..x_{T−1}.
+    pub states: Vec<DVector<f64>>,
+    /// u_0..u_{T−1}, noise included.
+    pub actions: Vec<DVector<f64>>,
+    /// Σ_t ℓ_t(x_t, u_t).
+    pub cost: f64,
+}
+
+/// `count` rollouts of the stochastic policy u = μπ(x) + N(0, Σπ) on the real dynamics,
+/// from x_0 ~ p(x_0). Rollouts whose simulation fails are dropped.
+pub fn policy_rollouts(
+    policy: &GaussianMlpPolicy,
+    condition: Condition<'_>,
+    horizon: usize,
+    count: usize,
+    rng: &mut Rng,
+) -> Vec<Rollout> {
+    let sigma = policy.sigma_diag().clone();
+    let x0_factor = sampling::gaussian_factor(condition.initial.cov());
+    (0..count)
+        .filter_map(|_| {
+            let x0 = condition.initial.mean()
+                + &x0_factor * sampling::standard_normal(x0_factor.ncols(), rng);
+            let mut controller = |_: usize, x: &DVector<f64>| {
+                policy.mean(x) + sigma.component_mul(&sampling::standard_normal(sigma.len(), rng))
+            };
+            let (states, actions) =
+                sampling::rollout(condition.dynamics, &x0, horizon, &mut controller).ok()?;
+            let cost = trajectory_cost(condition.cost, &states, &actions);
+            cost.is_finite().then_some(Rollout { states, actions, cost })
+        })
+        .collect()
+}
+
+/// `count` rollouts of q's stochastic controller u = û + K(x − x̂) + N(0, A_t), from
+/// x_0 ~ p(x_0). Rollouts whose simulation fails are dropped.
+pub fn controller_rollouts(
+    q: &TrajectoryDistribution,
+    condition: Condition<'_>,
+    count: usize,
+    rng: &mut Rng,
+) -> Vec<Rollout> {
+    let x0_factor = sampling::gaussian_factor(condition.initial.cov());
+    let a_factors: Vec<DMatrix<f64>> = q.a_cov().iter().map(sampling::gaussian_factor).collect();
+    (0..count)
+        .filter_map(|_| {
+            let x0 = condition.initial.mean()
+                + &x0_factor * sampling::standard_normal(x0_factor.ncols(), rng);
+            let mut controller = |t: usize, x: &DVector<f64>| {
+                q.action_mean(t, x)
+                    + &a_factors[t] * sampling::standard_normal(a_factors[t].ncols(), rng)
+            };
+            let (states, actions) =
+                sampling::rollout(condition.dynamics, &x0, q.horizon(), &mut controller).ok()?;
+            let cost = trajectory_cost(condition.cost, &states, &actions);
+            cost.is_finite().then_some(Rollout { states, actions, cost })
+        })
+        .collect()
 }

@@ -4,20 +4,18 @@ mod pretrain;
 
 use std::time::Instant;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::Algorithm;
-use super::baselines::{self, DaggerSample};
 use super::config::CgpsConfig;
-use super::job::{TrajectoryJob, TrajectoryResult};
+use super::job::{JobWork, TrajectoryJob, TrajectoryResult, ValidJob};
+use super::methods::MethodState;
 use super::record::{Evaluation, IterationRecord, IterationTimings};
 use super::rollout::policy_cost;
-use super::tube;
 use crate::duals::{Duals, LambdaStats};
 use crate::error::{CoreError, Result};
-use crate::fit::{self, FitData, FitGroup, FitReport, StepWeights};
+use crate::fit::{self, FitReport};
 use crate::kl;
 use crate::policy::GaussianMlpPolicy;
 use crate::problem::{Problem, Split};
@@ -40,6 +38,9 @@ enum Phase {
 struct Pending {
     phase: Phase,
     started: Instant,
+    /// Whether each condition's job optimized q_i (its result carries samples) rather than
+    /// drew rollouts.
+    optimized: Vec<bool>,
     results: Vec<TrajectoryResult>,
     timings: IterationTimings,
     fit_loss: f64,
@@ -52,6 +53,7 @@ impl Pending {
         Self {
             phase: Phase::AwaitingResults,
             started: Instant::now(),
+            optimized: Vec::new(),
             results: Vec::new(),
             timings: IterationTimings::default(),
             fit_loss: 0.0,
@@ -61,28 +63,46 @@ impl Pending {
     }
 }
 
-/// The state of a run of Algorithm 1: θ and Σπ, λ, every q_i, the iteration counter and the
-/// history of records.
+/// The state of a run of Algorithm 1, whichever method drives it: the run's shared state and
+/// the method's own.
 ///
 /// Serializing a `Cgps` between iterations gives a complete checkpoint: random streams derive
 /// from `(seed, iteration, condition)`, so there is no generator state to save.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Cgps {
-    config: CgpsConfig,
-    state_dim: usize,
-    action_dim: usize,
-    horizon: usize,
-    iteration: u64,
-    q: Vec<TrajectoryDistribution>,
-    policy: GaussianMlpPolicy,
-    policy_fitted: bool,
-    duals: Duals,
-    history: Vec<IterationRecord>,
-    /// DAGGER's aggregated dataset (empty for the other algorithms).
-    #[serde(default)]
-    dagger_data: Vec<DaggerSample>,
+    run: RunState,
+    method: MethodState,
     #[serde(skip)]
     pending: Option<Pending>,
+}
+
+/// What every method shares and sees: θ and Σπ, λ, every q_i, the iteration counter and the
+/// history of records.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct RunState {
+    pub(crate) config: CgpsConfig,
+    pub(crate) state_dim: usize,
+    pub(crate) action_dim: usize,
+    pub(crate) horizon: usize,
+    pub(crate) iteration: u64,
+    pub(crate) q: Vec<TrajectoryDistribution>,
+    /// The policy, fitted or (before the first fit) as initialized.
+    pub(crate) policy: GaussianMlpPolicy,
+    pub(crate) policy_fitted: bool,
+    pub(crate) duals: Duals,
+    pub(crate) history: Vec<IterationRecord>,
+}
+
+impl RunState {
+    /// The policy once it has been fitted at least once.
+    pub(crate) fn fitted_policy(&self) -> Option<&GaussianMlpPolicy> {
+        self.policy_fitted.then_some(&self.policy)
+    }
+
+    /// The cost multiplier of the current iteration.
+    pub(crate) fn cost_scale(&self) -> f64 {
+        self.config.cost_schedule.scale(self.iteration)
+    }
 }
 
 impl Cgps {
@@ -113,7 +133,8 @@ impl Cgps {
         policy: GaussianMlpPolicy,
     ) -> Result<Self> {
         let duals = Duals::new(q.len(), horizon, &config.duals)?;
-        Ok(Self {
+        let method = MethodState::new(config.algorithm);
+        let run = RunState {
             config,
             state_dim,
             action_dim,
@@ -124,140 +145,124 @@ impl Cgps {
             policy_fitted: false,
             duals,
             history: Vec::new(),
-            dagger_data: Vec::new(),
-            pending: None,
-        })
+        };
+        Ok(Self { run, method, pending: None })
     }
 
     /// The run's configuration.
     pub fn config(&self) -> &CgpsConfig {
-        &self.config
+        &self.run.config
     }
 
     /// The number of completed iterations (also the index of the next one).
     pub fn iteration(&self) -> u64 {
-        self.iteration
+        self.run.iteration
     }
 
     /// Whether all configured iterations are done.
     pub fn is_finished(&self) -> bool {
-        self.iteration >= self.config.iterations
+        self.run.iteration >= self.run.config.iterations
     }
 
     /// The number of training conditions M.
     pub fn num_conditions(&self) -> usize {
-        self.q.len()
+        self.run.q.len()
     }
 
     /// The horizon T.
     pub fn horizon(&self) -> usize {
-        self.horizon
+        self.run.horizon
     }
 
     /// The current trajectory distributions q_i.
     pub fn trajectories(&self) -> &[TrajectoryDistribution] {
-        &self.q
+        &self.run.q
     }
 
     /// The current policy, once it has been fitted at least once.
     pub fn policy(&self) -> Option<&GaussianMlpPolicy> {
-        self.policy_fitted.then_some(&self.policy)
+        self.run.fitted_policy()
     }
 
     /// The dual variables.
     pub fn duals(&self) -> &Duals {
-        &self.duals
+        &self.run.duals
     }
 
     /// One record per completed iteration.
     pub fn history(&self) -> &[IterationRecord] {
-        &self.history
+        &self.run.history
     }
 
     /// The cost multiplier of the current iteration.
     pub fn cost_scale(&self) -> f64 {
-        self.config.cost_schedule.scale(self.iteration)
+        self.run.cost_scale()
     }
 
     /// The jobs of the current iteration, one per training condition (line 3 of Algorithm 1).
     ///
     /// Calling it starts the iteration; calling it again restarts it (e.g. after a coordinator
     /// restart) and gives the same jobs.
-    pub fn jobs(&mut self) -> Result<Vec<TrajectoryJob>> {
+    pub fn jobs(&mut self) -> Result<Vec<ValidJob>> {
         if self.is_finished() {
             return Err(CoreError::OutOfOrder {
                 step: "jobs".into(),
                 needs: "an unfinished run".into(),
             });
         }
-        self.pending = Some(Pending::new());
-        let algorithm = self.config.algorithm;
-        // Cost-weighted regression starts from the random initial policy's own rollouts.
-        let policy = match algorithm {
-            Algorithm::CostWeightedRegression => Some(self.policy.clone()),
-            _ => self.policy().cloned(),
-        };
-        let rollouts = match algorithm {
-            Algorithm::CostWeightedRegression => {
-                self.config.baselines.cwr_rollouts.div_ceil(self.q.len())
-            }
-            Algorithm::Dagger => self.config.baselines.dagger_rollouts,
-            Algorithm::Cgps | Algorithm::NoConstraint => 0,
-        };
-        let cost_scale = self.cost_scale();
-        Ok((0..self.q.len())
-            .map(|i| TrajectoryJob {
-                iteration: self.iteration,
-                condition: i,
-                seed: self.config.seed,
-                algorithm: self.config.algorithm,
-                q: self.q[i].clone(),
-                policy: policy.clone(),
-                lambda: self.duals.lambda(i).to_vec(),
-                cost_scale,
-                inner_iterations: self.config.inner_iterations,
-                samples: self.config.samples_per_condition,
-                sample_source: self.config.sample_source,
-                traj_opt: self.config.traj_opt.clone(),
-                rollouts,
-                baselines: self.config.baselines.clone(),
+        let method = self.method.get();
+        let jobs: Vec<ValidJob> = (0..self.run.q.len())
+            .map(|i| {
+                ValidJob::from_run(TrajectoryJob {
+                    iteration: self.run.iteration,
+                    condition: i,
+                    seed: self.run.config.seed,
+                    q: self.run.q[i].clone(),
+                    work: method.work(&self.run, i),
+                })
             })
-            .collect())
+            .collect();
+        let mut pending = Pending::new();
+        pending.optimized =
+            jobs.iter().map(|j| matches!(j.work, JobWork::Optimize(_))).collect();
+        self.pending = Some(pending);
+        Ok(jobs)
     }
 
     /// Takes the results of this iteration's jobs, exactly one per condition, in any order.
     pub fn apply_results(&mut self, mut results: Vec<TrajectoryResult>) -> Result<()> {
-        self.take_pending(Phase::AwaitingResults, "apply_results", "jobs()")
-            .map(|p| self.pending = Some(p))?;
+        let pending = self.take_pending(Phase::AwaitingResults, "apply_results", "jobs()")?;
+        let optimized = pending.optimized.clone();
+        self.pending = Some(pending);
         results.sort_by_key(|r| r.condition);
         let conditions: Vec<usize> = results.iter().map(|r| r.condition).collect();
-        if conditions != (0..self.q.len()).collect::<Vec<_>>() {
+        if conditions != (0..self.run.q.len()).collect::<Vec<_>>() {
             return Err(CoreError::DimensionMismatch {
                 what: "results".into(),
-                expected: format!("one result for each of conditions 0..{}", self.q.len()),
+                expected: format!("one result for each of conditions 0..{}", self.run.q.len()),
                 got: format!("conditions {conditions:?}"),
             });
         }
         for r in &results {
-            if r.iteration != self.iteration {
+            if r.iteration != self.run.iteration {
                 return Err(CoreError::InvalidParameter {
                     name: "results.iteration".into(),
                     reason: format!(
                         "result of iteration {} in iteration {}",
-                        r.iteration, self.iteration
+                        r.iteration, self.run.iteration
                     ),
                 });
             }
             let q = &r.q;
-            if q.horizon() != self.horizon
-                || q.state_dim() != self.state_dim
-                || q.action_dim() != self.action_dim
+            if q.horizon() != self.run.horizon
+                || q.state_dim() != self.run.state_dim
+                || q.action_dim() != self.run.action_dim
             {
                 return Err(CoreError::DimensionMismatch {
                     what: format!("results[{}].q", r.condition),
                     expected: format!(
                         "T = {}, n = {}, m = {}",
-                        self.horizon, self.state_dim, self.action_dim
+                        self.run.horizon, self.run.state_dim, self.run.action_dim
                     ),
                     got: format!(
                         "T = {}, n = {}, m = {}",
@@ -267,7 +272,7 @@ impl Cgps {
                     ),
                 });
             }
-            self.check_samples(r)?;
+            self.check_payload(r, optimized[r.condition])?;
         }
         let mut pending = self.take_pending(Phase::AwaitingResults, "apply_results", "jobs()")?;
         for r in &results {
@@ -277,16 +282,9 @@ impl Cgps {
         }
         pending.timings.jobs_wall = pending.started.elapsed().as_secs_f64();
         for r in &results {
-            self.q[r.condition] = r.q.clone();
+            self.run.q[r.condition] = r.q.clone();
         }
-        if let Some(tube) = &self.config.tube {
-            tube::keep_in_tube(
-                &mut results,
-                self.config.algorithm,
-                self.config.sample_source,
-                tube,
-            )?;
-        }
+        self.method.get().prepare(&self.run, &mut results)?;
         pending.results = results;
         pending.phase = Phase::ResultsApplied;
         self.pending = Some(pending);
@@ -299,49 +297,12 @@ impl Cgps {
         let start = Instant::now();
         let mut pending =
             self.take_pending(Phase::ResultsApplied, "update_policy", "apply_results()")?;
-        // With equal step weights the mean is fitted to the reweighted set and Σπ is then set
-        // from the paper's weights, which is what the KL of Eq. 1 measures.
-        let mut sigma_data = None;
-        let data = match self.config.algorithm {
-            Algorithm::Cgps | Algorithm::NoConstraint => {
-                let paper = self.trajectory_training_set(&pending.results)?;
-                match self.config.fit.step_weights {
-                    StepWeights::Paper => paper,
-                    StepWeights::Equal => {
-                        let equal = paper.with_equal_step_weights()?;
-                        sigma_data = Some(paper);
-                        equal
-                    }
-                }
-            }
-            Algorithm::CostWeightedRegression => {
-                let rollouts: Vec<_> = pending.results.iter().map(|r| r.rollouts.clone()).collect();
-                baselines::cwr_training_set(&rollouts, self.config.baselines.cwr_temperature)?
-            }
-            Algorithm::Dagger => {
-                for r in &pending.results {
-                    let ridge = self.config.baselines.dagger_state_ridge;
-                    let labelled = baselines::dagger_label(
-                        &self.q[r.condition],
-                        r.condition,
-                        &r.rollouts,
-                        ridge,
-                    )?;
-                    self.dagger_data.extend(labelled);
-                }
-                baselines::dagger_training_set(&self.dagger_data, &self.q)?
-            }
-        };
-        let report = fit::fit_policy(&mut self.policy, &data, &self.config.fit)?;
-        if let Some(paper) = &sigma_data {
-            let sigma = fit::closed_form_sigma(paper, self.policy.min_std());
-            self.policy.set_sigma_diag(sigma)?;
+        let data = self.method.get_mut().training_set(&self.run, &pending.results)?;
+        let report = fit::fit_policy(&mut self.run.policy, &data, &self.run.config.fit)?;
+        if let Some(sigma) = self.method.get().sigma(&self.run.policy, &data) {
+            self.run.policy.set_sigma_diag(sigma)?;
         }
-        if self.config.algorithm == Algorithm::CostWeightedRegression {
-            let sigma = baselines::cwr_sigma(&self.policy, &data);
-            self.policy.set_sigma_diag(sigma)?;
-        }
-        self.policy_fitted = true;
+        self.run.policy_fitted = true;
         pending.fit_loss = report.loss_after;
         pending.timings.fit = start.elapsed().as_secs_f64();
         pending.phase = Phase::PolicyUpdated;
@@ -349,67 +310,25 @@ impl Cgps {
         Ok(report)
     }
 
-    /// The CGPS training set: each (condition, t) is one group of samples x_ti with targets
-    /// K_t x_ti + k_t and weight λ_t A_t⁻¹ (CGPS) or A_t⁻¹ (no constraint). The λ are divided
-    /// by their mean: the minimizer is unchanged, and the fit's tolerances then do not depend
-    /// on the duals' magnitude.
-    fn trajectory_training_set(&self, results: &[TrajectoryResult]) -> Result<FitData> {
-        let constrained = self.config.algorithm.constrained();
-        let mean_lambda = self.duals.stats().mean;
-        let (n, m) = (self.state_dim, self.action_dim);
-        let total: usize =
-            results.iter().map(|r| r.samples.iter().map(DMatrix::ncols).sum::<usize>()).sum();
-        let mut states = DMatrix::zeros(total, n);
-        let mut targets = DMatrix::zeros(total, m);
-        let mut group_of_sample = Vec::with_capacity(total);
-        let mut groups = Vec::with_capacity(results.len() * self.horizon);
-        let mut row = 0;
-        // One sample at a time through `action_mean`, as a vector: the targets are then the
-        // same bits as for samples held one vector each.
-        let mut x = DVector::zeros(n);
-        for r in results {
-            let lambda = self.duals.lambda(r.condition);
-            for (t, xs) in r.samples.iter().enumerate() {
-                let a_inv =
-                    r.q.a_cov()[t].clone().cholesky().map(|c| c.inverse()).ok_or_else(|| {
-                        CoreError::NotPositiveDefinite {
-                            what: format!("q[{}].a_cov", r.condition),
-                            t,
-                        }
-                    })?;
-                let weight =
-                    if constrained && mean_lambda > 0.0 { lambda[t] / mean_lambda } else { 1.0 };
-                groups.push(FitGroup { lambda: weight, a_inv });
-                for x_j in xs.column_iter() {
-                    x.copy_from(&x_j);
-                    states.row_mut(row).tr_copy_from(&x);
-                    targets.row_mut(row).tr_copy_from(&r.q.action_mean(t, &x));
-                    group_of_sample.push(groups.len() - 1);
-                    row += 1;
-                }
-            }
-        }
-        FitData::new(states, targets, group_of_sample, groups)
-    }
-
-    /// Checks a result's samples (CGPS) or rollouts (baselines): shapes and finiteness.
-    fn check_samples(&self, r: &TrajectoryResult) -> Result<()> {
+    /// Checks a result's samples (of a job that optimized q_i) or rollouts: shapes and
+    /// finiteness.
+    fn check_payload(&self, r: &TrajectoryResult, optimized: bool) -> Result<()> {
         let c = r.condition;
-        if self.config.algorithm.optimizes_trajectories() {
-            crate::check::count(&format!("results[{c}].samples"), &r.samples, self.horizon)?;
+        if optimized {
+            crate::check::count(&format!("results[{c}].samples"), &r.samples, self.run.horizon)?;
             for (t, xs) in r.samples.iter().enumerate() {
                 if xs.ncols() == 0 {
                     return Err(CoreError::Empty { what: format!("results[{c}].samples[{t}]") });
                 }
-                if xs.nrows() != self.state_dim {
+                if xs.nrows() != self.run.state_dim {
                     return Err(CoreError::DimensionMismatch {
                         what: format!("results[{c}].samples[{t}]"),
-                        expected: format!("{} states per sample", self.state_dim),
+                        expected: format!("{} states per sample", self.run.state_dim),
                         got: format!("{} states per sample", xs.nrows()),
                     });
                 }
                 // Column j is sample j (column-major storage, so each is a contiguous slice).
-                for (j, x) in xs.as_slice().chunks_exact(self.state_dim.max(1)).enumerate() {
+                for (j, x) in xs.as_slice().chunks_exact(self.run.state_dim.max(1)).enumerate() {
                     crate::check::finite(|| format!("results[{c}].samples[{t}][{j}]"), x)?;
                 }
             }
@@ -422,23 +341,23 @@ impl Cgps {
             crate::check::count(
                 &format!("results[{c}].rollouts[{k}].states"),
                 &ro.states,
-                self.horizon,
+                self.run.horizon,
             )?;
             crate::check::count(
                 &format!("results[{c}].rollouts[{k}].actions"),
                 &ro.actions,
-                self.horizon,
+                self.run.horizon,
             )?;
             for (t, (x, u)) in ro.states.iter().zip(&ro.actions).enumerate() {
                 crate::check::vector(
                     || format!("results[{c}].rollouts[{k}].states[{t}]"),
                     x,
-                    self.state_dim,
+                    self.run.state_dim,
                 )?;
                 crate::check::vector(
                     || format!("results[{c}].rollouts[{k}].actions[{t}]"),
                     u,
-                    self.action_dim,
+                    self.run.action_dim,
                 )?;
             }
             crate::check::finite(|| format!("results[{c}].rollouts[{k}].cost"), &[ro.cost])?;
@@ -447,25 +366,25 @@ impl Cgps {
     }
 
     /// Estimates D_KL(q(x_t)π(u_t|x_t) ‖ q(x_t,u_t)) from the samples with the new policy and
-    /// raises λ by Eq. 2 (held at its initial value for the unconstrained ablation).
+    /// raises λ by Eq. 2 when the method does (otherwise λ stays at its initial value).
     pub fn update_duals(&mut self) -> Result<LambdaStats> {
         let start = Instant::now();
-        let constrained = self.config.algorithm.constrained();
+        let raises = self.method.get().raises_duals();
         let mut pending =
             self.take_pending(Phase::PolicyUpdated, "update_duals", "update_policy()")?;
-        let policy = &self.policy;
+        let policy = &self.run.policy;
         let kls: Vec<Vec<f64>> = pending
             .results
             .par_iter()
             .map(|r| kl::policy_kl_all(policy, &r.q, &states_per_step(r)))
             .collect::<Result<_>>()?;
-        if constrained {
+        if raises {
             for (i, kl_t) in kls.iter().enumerate() {
-                self.duals.update(i, kl_t, &self.config.duals)?;
+                self.run.duals.update(i, kl_t, &self.run.config.duals)?;
             }
         }
         pending.kl = kls.iter().map(|k| k.iter().sum::<f64>() / k.len().max(1) as f64).collect();
-        pending.lambda = self.duals.stats();
+        pending.lambda = self.run.duals.stats();
         pending.timings.duals = start.elapsed().as_secs_f64();
         pending.phase = Phase::DualsUpdated;
         let stats = pending.lambda;
@@ -502,7 +421,7 @@ impl Cgps {
         timings.evaluate =
             (timings.total - timings.jobs_wall - timings.fit - timings.duals).max(0.0);
         let record = IterationRecord {
-            iteration: self.iteration,
+            iteration: self.run.iteration,
             cost_q: pending.results.iter().map(|r| r.nominal_cost).collect(),
             cost_policy: evaluation.train_cost,
             cost_policy_test: evaluation.test_cost,
@@ -512,9 +431,24 @@ impl Cgps {
             fit_loss: pending.fit_loss,
             timings,
         };
-        self.iteration += 1;
-        self.history.push(record);
-        Ok(self.history.last().expect("a record was just pushed"))
+        self.run.iteration += 1;
+        self.run.history.push(record);
+        Ok(self.run.history.last().expect("a record was just pushed"))
+    }
+
+    /// Lines 4–6 of Algorithm 1 once the iteration's jobs are done: applies their results,
+    /// fits the policy, updates the duals, evaluates the policy on `problem` and closes the
+    /// iteration. Every driver finishes an iteration with this call.
+    pub fn complete_iteration(
+        &mut self,
+        results: Vec<TrajectoryResult>,
+        problem: &dyn Problem,
+    ) -> Result<IterationRecord> {
+        self.apply_results(results)?;
+        self.update_policy()?;
+        self.update_duals()?;
+        let evaluation = self.evaluate(problem)?;
+        self.finish_iteration(evaluation).cloned()
     }
 
     /// Takes the pending iteration out if it is in `phase`. The step puts it back when it

@@ -1,110 +1,167 @@
-//! `TrajectoryJob`, `TrajectoryResult`, `JobTimings` and `Algorithm`.
+//! `TrajectoryJob` (its work, and the parameters' JSON envelope), `TrajectoryResult` and
+//! `JobTimings`.
+//!
+//! The tensors of a job (q_i, the policy, λ) travel as typed messages; the parameter structs
+//! that core defines as serde types (`SampleSource`, `TrajOptParams`) travel in one versioned
+//! JSON envelope, `OptimizeWork.params_json` (docs/service.md, "The wire boundary").
 
-use cgps_core::cgps::baselines::Rollout;
-use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
-use cgps_core::trajopt::{LagrangianParts, TrajOptReport, TrajOptTimings};
+use cgps_core::cgps::{
+    JobTimings, JobWork, OptimizeWork, PolicyConstraint, Rollout, RolloutWork, TrajectoryJob,
+    TrajectoryResult, ValidJob,
+};
+use cgps_core::sampling::SampleSource;
+use cgps_core::trajopt::{LagrangianParts, TrajOptParams, TrajOptReport, TrajOptTimings};
+use serde::{Deserialize, Serialize};
 
 use super::packing::{dim, pack_vectors, unpack_vectors, wire};
 use super::trajectory::{MAX_DIM, pack_owned_samples, pack_samples, unpack_samples};
 use crate::pb;
 use crate::status::FieldError;
 
+/// The version of the `params_json` envelope this build writes and reads.
+pub const PARAMS_VERSION: u32 = 1;
+
+/// Most Algorithm 2 iterations a job may ask for.
+const MAX_ITERATIONS: usize = 10_000;
+
+/// `OptimizeWork.params_json`.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OptimizeParams {
+    version: u32,
+    sample_source: SampleSource,
+    traj_opt: TrajOptParams,
+}
+
+/// The envelope's version alone, read before the rest so that an envelope of another version
+/// is refused for its version rather than for its fields.
+#[derive(Deserialize)]
+struct EnvelopeVersion {
+    version: u32,
+}
+
 /// A required sub-message, or a violation naming it.
 fn required<T>(field: &str, v: Option<T>) -> Result<T, FieldError> {
     v.ok_or_else(|| FieldError::new(field, "is required"))
 }
 
-/// A JSON document field decoded into a core parameter type (whose serde impl denies unknown
-/// fields), or a violation naming the field.
-fn json_field<T: serde::de::DeserializeOwned>(field: &str, text: &str) -> Result<T, FieldError> {
-    serde_json::from_str(text).map_err(|e| FieldError::new(field, e.to_string()))
-}
-
-/// A core parameter value as a JSON document field.
-fn to_json<T: serde::Serialize>(value: &T) -> String {
-    // The parameter types are plain structs and enums of numbers and strings; serializing them
-    // into memory cannot fail.
-    serde_json::to_string(value).unwrap_or_default()
-}
-
-impl From<Algorithm> for pb::Algorithm {
-    fn from(a: Algorithm) -> Self {
-        match a {
-            Algorithm::Cgps => pb::Algorithm::Cgps,
-            Algorithm::NoConstraint => pb::Algorithm::NoConstraint,
-            Algorithm::CostWeightedRegression => pb::Algorithm::CostWeightedRegression,
-            Algorithm::Dagger => pb::Algorithm::Dagger,
-        }
+/// Decodes an envelope of [`PARAMS_VERSION`], naming the field of any error by its path
+/// inside the envelope (`params_json.traj_opt.max_alpha_trials`).
+fn decode_params(field: &str, text: &str) -> Result<OptimizeParams, FieldError> {
+    let version: EnvelopeVersion = serde_json::from_str(text)
+        .map_err(|e| FieldError::new(format!("{field}.version"), e.to_string()))?;
+    if version.version != PARAMS_VERSION {
+        return Err(FieldError::new(
+            format!("{field}.version"),
+            format!("version {} is not readable here (this build reads {PARAMS_VERSION})", version.version),
+        ));
     }
+    let de = &mut serde_json::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let at = if path == "." { field.to_string() } else { format!("{field}.{path}") };
+        FieldError::new(at, e.into_inner().to_string())
+    })
 }
 
-/// The algorithm of a wire enum value (proto3 enums arrive as `i32`).
-pub fn algorithm_from_wire(v: i32) -> Result<Algorithm, FieldError> {
-    match pb::Algorithm::try_from(v) {
-        Ok(pb::Algorithm::Cgps) => Ok(Algorithm::Cgps),
-        Ok(pb::Algorithm::NoConstraint) => Ok(Algorithm::NoConstraint),
-        Ok(pb::Algorithm::CostWeightedRegression) => Ok(Algorithm::CostWeightedRegression),
-        Ok(pb::Algorithm::Dagger) => Ok(Algorithm::Dagger),
-        _ => Err(FieldError::new("algorithm", format!("unknown algorithm {v}"))),
-    }
-}
-
-impl From<&TrajectoryJob> for pb::TrajectoryJob {
-    fn from(j: &TrajectoryJob) -> Self {
-        Self {
+/// Encodes a job. Fails only if a parameter struct cannot be written as JSON, which names
+/// the field rather than sending a job the worker would misread.
+impl TryFrom<&TrajectoryJob> for pb::TrajectoryJob {
+    type Error = FieldError;
+    fn try_from(j: &TrajectoryJob) -> Result<Self, FieldError> {
+        let work = match &j.work {
+            JobWork::Optimize(w) => {
+                let params = OptimizeParams {
+                    version: PARAMS_VERSION,
+                    sample_source: w.sample_source,
+                    traj_opt: w.traj_opt.clone(),
+                };
+                let params_json = serde_json::to_string(&params)
+                    .map_err(|e| FieldError::new("optimize.params_json", e.to_string()))?;
+                pb::trajectory_job::Work::Optimize(pb::OptimizeWork {
+                    constraint: w.constraint.as_ref().map(|c| pb::PolicyConstraint {
+                        policy: Some((&c.policy).into()),
+                        lambda: c.lambda.clone(),
+                    }),
+                    cost_scale: w.cost_scale,
+                    iterations: wire(w.iterations),
+                    samples: wire(w.samples),
+                    params_json,
+                })
+            }
+            JobWork::Rollouts(w) => pb::trajectory_job::Work::Rollouts(pb::RolloutWork {
+                policy: w.policy.as_ref().map(Into::into),
+                count: wire(w.count),
+            }),
+        };
+        Ok(Self {
             iteration: j.iteration,
             condition: wire(j.condition),
             seed: j.seed,
-            algorithm: pb::Algorithm::from(j.algorithm) as i32,
             q: Some((&j.q).into()),
-            policy: j.policy.as_ref().map(Into::into),
-            lambda: j.lambda.clone(),
-            cost_scale: j.cost_scale,
-            inner_iterations: wire(j.inner_iterations),
-            samples: wire(j.samples),
-            sample_source_json: to_json(&j.sample_source),
-            traj_opt_json: to_json(&j.traj_opt),
-            rollouts: wire(j.rollouts),
-            baselines_json: to_json(&j.baselines),
-        }
+            work: Some(work),
+        })
     }
 }
 
-impl TryFrom<pb::TrajectoryJob> for TrajectoryJob {
+impl TryFrom<pb::OptimizeWork> for OptimizeWork {
     type Error = FieldError;
-    /// Decodes and then runs [`TrajectoryJob::validate`], so a job that converts is one a worker
-    /// can run.
-    fn try_from(p: pb::TrajectoryJob) -> Result<Self, FieldError> {
-        let q = required("q", p.q)?.try_into().map_err(|e: FieldError| e.within("q"))?;
+    fn try_from(p: pb::OptimizeWork) -> Result<Self, FieldError> {
+        let constraint = match p.constraint {
+            Some(c) => Some(PolicyConstraint {
+                policy: required("constraint.policy", c.policy)?
+                    .try_into()
+                    .map_err(|e: FieldError| e.within("constraint.policy"))?,
+                lambda: c.lambda,
+            }),
+            None => None,
+        };
+        let params = decode_params("params_json", &p.params_json)?;
+        Ok(OptimizeWork {
+            constraint,
+            cost_scale: p.cost_scale,
+            iterations: dim("iterations", p.iterations, MAX_ITERATIONS)?,
+            samples: dim("samples", p.samples, MAX_DIM)?,
+            sample_source: params.sample_source,
+            traj_opt: params.traj_opt,
+        })
+    }
+}
+
+impl TryFrom<pb::RolloutWork> for RolloutWork {
+    type Error = FieldError;
+    fn try_from(p: pb::RolloutWork) -> Result<Self, FieldError> {
         let policy = match p.policy {
             Some(policy) => Some(policy.try_into().map_err(|e: FieldError| e.within("policy"))?),
             None => None,
+        };
+        Ok(RolloutWork { policy, count: dim("count", p.count, MAX_DIM)? })
+    }
+}
+
+/// Decodes a job and checks it ([`TrajectoryJob::validate`]): a job that converts is one a
+/// worker can run. A decoding error names the wire field; a check's error names the job's
+/// field as core defines it (`work.constraint.lambda`).
+impl TryFrom<pb::TrajectoryJob> for ValidJob {
+    type Error = FieldError;
+    fn try_from(p: pb::TrajectoryJob) -> Result<Self, FieldError> {
+        let q = required("q", p.q)?.try_into().map_err(|e: FieldError| e.within("q"))?;
+        let work = match required("work", p.work)? {
+            pb::trajectory_job::Work::Optimize(w) => {
+                JobWork::Optimize(w.try_into().map_err(|e: FieldError| e.within("optimize"))?)
+            }
+            pb::trajectory_job::Work::Rollouts(w) => {
+                JobWork::Rollouts(w.try_into().map_err(|e: FieldError| e.within("rollouts"))?)
+            }
         };
         let job = TrajectoryJob {
             iteration: p.iteration,
             condition: p.condition as usize,
             seed: p.seed,
-            algorithm: algorithm_from_wire(p.algorithm)?,
             q,
-            policy,
-            lambda: p.lambda,
-            cost_scale: p.cost_scale,
-            inner_iterations: dim("inner_iterations", p.inner_iterations, 10_000)?,
-            samples: dim("samples", p.samples, MAX_DIM)?,
-            sample_source: json_field("sample_source_json", &p.sample_source_json)?,
-            traj_opt: json_field("traj_opt_json", &p.traj_opt_json)?,
-            rollouts: dim("rollouts", p.rollouts, MAX_DIM)?,
-            baselines: json_field("baselines_json", &p.baselines_json)?,
+            work,
         };
-        job.validate().map_err(|e| match &e {
-            cgps_core::CoreError::InvalidParameter { name, .. }
-                if !name.contains('.') && name != "lambda" =>
-            {
-                FieldError::new(format!("traj_opt_json.{name}"), e.to_string())
-            }
-            _ => FieldError::from_core("", &e).trimmed(),
-        })?;
-        Ok(job)
+        ValidJob::try_from(job).map_err(|e| FieldError::from_core("", &e).trimmed())
     }
 }
 

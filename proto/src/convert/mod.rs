@@ -6,7 +6,7 @@
 //! | [`packing`] | packed `repeated double` ⇄ nalgebra vectors and matrices, with shape checks |
 //! | [`trajectory`] | `TrajectoryDistribution`, sampled states |
 //! | [`policy`] | `GaussianMlpPolicy` |
-//! | [`job`] | `TrajectoryJob`, `TrajectoryResult`, `JobTimings`, `Algorithm` |
+//! | [`job`] | `TrajectoryJob` and its work, `TrajectoryResult`, `JobTimings` |
 //! | [`record`] | `IterationRecord`, λ summary, iteration timings |
 //! | [`verdict`] | `Verdict`, the final policy's task test |
 

@@ -29,7 +29,7 @@ impl Cgps {
         let q = follow(problem, &policy, horizon, &config.traj_opt)?;
         let horizon = super::check_initial(&q, n, m)?;
         let mut cgps = Self::assemble(config, q, n, m, horizon, policy)?;
-        cgps.policy_fitted = true;
+        cgps.run.policy_fitted = true;
         Ok((cgps, report))
     }
 
@@ -41,14 +41,14 @@ impl Cgps {
     /// Only before the first iteration's jobs: afterwards it is an `OutOfOrder` error and the
     /// run is unchanged. A failed fit also leaves the run unchanged.
     pub fn pretrain_policy(&mut self, data: &FitData, params: &FitParams) -> Result<FitReport> {
-        if self.iteration != 0 || self.pending.is_some() || self.policy_fitted {
+        if self.run.iteration != 0 || self.pending.is_some() || self.run.policy_fitted {
             return Err(CoreError::OutOfOrder {
                 step: "pretrain_policy".into(),
                 needs: "a run that has not started its first iteration".into(),
             });
         }
-        let report = fit::fit_policy(&mut self.policy, data, params)?;
-        self.policy_fitted = true;
+        let report = fit::fit_policy(&mut self.run.policy, data, params)?;
+        self.run.policy_fitted = true;
         Ok(report)
     }
 }
@@ -59,20 +59,20 @@ impl Cgps {
     /// whose policy was just fitted to a demonstration ([`Self::pretrain_policy`]); only
     /// before the first iteration's jobs, and only once a policy has been fitted.
     pub fn follow_policy(&mut self, problem: &dyn Problem) -> Result<()> {
-        if self.iteration != 0 || self.pending.is_some() || !self.policy_fitted {
+        if self.run.iteration != 0 || self.pending.is_some() || !self.run.policy_fitted {
             return Err(CoreError::OutOfOrder {
                 step: "follow_policy".into(),
                 needs: "a fitted policy and a run that has not started its first iteration".into(),
             });
         }
-        if problem.num_conditions(Split::Train) != self.q.len() {
+        if problem.num_conditions(Split::Train) != self.run.q.len() {
             return Err(CoreError::DimensionMismatch {
                 what: "training conditions".into(),
-                expected: self.q.len().to_string(),
+                expected: self.run.q.len().to_string(),
                 got: problem.num_conditions(Split::Train).to_string(),
             });
         }
-        self.q = follow(problem, &self.policy, self.horizon, &self.config.traj_opt)?;
+        self.run.q = follow(problem, &self.run.policy, self.run.horizon, &self.run.config.traj_opt)?;
         Ok(())
     }
 }

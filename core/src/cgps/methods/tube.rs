@@ -20,7 +20,6 @@
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use super::{Algorithm, TrajectoryResult};
 use crate::error::{CoreError, Result};
 use crate::sampling::SampleSource;
 use crate::trajectory::TrajectoryDistribution;
@@ -61,22 +60,6 @@ impl TubeParams {
         }
         Ok(())
     }
-}
-
-/// Replaces every result's samples by [`in_tube`]'s, for the algorithms that fit the policy to
-/// q's samples (CGPS and its unconstrained ablation); the baselines' rollouts are left alone.
-pub fn keep_in_tube(
-    results: &mut [TrajectoryResult],
-    algorithm: Algorithm,
-    source: SampleSource,
-    params: &TubeParams,
-) -> Result<()> {
-    if algorithm.optimizes_trajectories() {
-        for r in results {
-            r.samples = in_tube(&r.q, &r.samples, source, params)?.0;
-        }
-    }
-    Ok(())
 }
 
 /// The samples of `q` inside its tube, per time step (n × kept, in their original order),
