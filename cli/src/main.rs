@@ -3,6 +3,7 @@
 //! | file | what it holds |
 //! |---|---|
 //! | `commands/*.rs` | one file per subcommand, each with its `Args` and `run` |
+//! | `experiment/` | `cgps experiment`'s parts: running, judging, plotting, writing the page |
 //! | `telemetry.rs` | logs (`RUST_LOG`, text or JSON) and OTLP trace export |
 //! | `connect.rs` | clients to a coordinator: URL, token, TLS |
 //! | `shutdown.rs` | SIGTERM / Ctrl-C as a future |
@@ -12,6 +13,7 @@
 
 mod commands;
 mod connect;
+mod experiment;
 mod outcome;
 mod plot;
 mod run_dir;

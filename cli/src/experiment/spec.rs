@@ -1,0 +1,86 @@
+//! The experiment spec file (see `configs/figure1.toml`): the methods to compare, the tasks to
+//! run them on, and the cost above which the plots clamp.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use cgps_core::cgps::Algorithm;
+use serde::Deserialize;
+
+/// Every method a spec or `--method` can name.
+pub const ALL_METHODS: [Algorithm; 4] = [
+    Algorithm::Cgps,
+    Algorithm::NoConstraint,
+    Algorithm::CostWeightedRegression,
+    Algorithm::Dagger,
+];
+
+/// A method by its config name (`cgps`, `dagger`, ...), for `--method`.
+pub fn parse_method(s: &str) -> Result<Algorithm, String> {
+    ALL_METHODS.iter().copied().find(|a| a.name() == s).ok_or_else(|| {
+        let names: Vec<_> = ALL_METHODS.iter().map(|a| a.name()).collect();
+        format!("unknown method {s:?}; one of {}", names.join(", "))
+    })
+}
+
+/// The spec file as written.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpecFile {
+    max_cost: f64,
+    methods: Vec<String>,
+    task: Vec<TaskFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TaskFile {
+    name: String,
+    config: PathBuf,
+}
+
+/// A checked spec.
+#[derive(Debug)]
+pub struct Spec {
+    /// Plots clamp costs above this (a policy that fell or diverged); finite and > 0.
+    pub max_cost: f64,
+    /// The methods to compare, in the spec's order (the table's and the plots' order).
+    pub methods: Vec<Algorithm>,
+    /// The tasks, in the spec's order.
+    pub tasks: Vec<Task>,
+}
+
+/// One task of the grid.
+#[derive(Debug)]
+pub struct Task {
+    /// A short name, used for directories, plot files and the table.
+    pub name: String,
+    /// The run config: the spec's `config` joined to the spec's directory.
+    pub config: PathBuf,
+}
+
+impl Spec {
+    /// Reads and checks the spec at `path`.
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let file: SpecFile =
+            toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        if !(file.max_cost.is_finite() && file.max_cost > 0.0) {
+            bail!("{}: max_cost must be a finite value > 0", path.display());
+        }
+        let methods = file
+            .methods
+            .iter()
+            .map(|m| parse_method(m).map_err(anyhow::Error::msg))
+            .collect::<anyhow::Result<_>>()
+            .with_context(|| format!("{}: methods", path.display()))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let tasks = file
+            .task
+            .into_iter()
+            .map(|t| Task { name: t.name, config: base.join(t.config) })
+            .collect();
+        Ok(Spec { max_cost: file.max_cost, methods, tasks })
+    }
+}
