@@ -59,6 +59,8 @@ pub struct Args {
 /// Runs the grid and writes the results.
 pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let spec = Spec::load(&args.spec)?;
+    // Before any training, which can take hours: a page whose generated part cannot be
+    // found would otherwise fail only at the end.
     generated::check(&args.results)?;
     let results_dir = args.results.parent().unwrap_or(Path::new(".")).join("results");
     std::fs::create_dir_all(&results_dir)?;

@@ -113,3 +113,60 @@ fn task_section(task: &TaskResults) -> String {
     md.push('\n');
     md
 }
+
+#[cfg(test)]
+mod tests {
+    use cgps_coordinator::RunConfig;
+    use cgps_core::cgps::Algorithm;
+
+    use super::*;
+    use crate::experiment::judge::Judgement;
+    use crate::experiment::run::Run;
+
+    fn outcome(method: Algorithm, judgement: Option<Judgement>, trained: bool) -> Outcome {
+        let config = RunConfig::parse(
+            "[task.robot]\nkind = \"swimmer\"\n[[task.train]]\ninitial = { seed = 1 }\n\
+             [cgps.policy]\nhidden = [5]\n",
+        )
+        .expect("a minimal config");
+        let run = Run {
+            method,
+            config,
+            run_dir: "run".into(),
+            records: Vec::new(),
+            seconds: 12.4,
+            trained,
+        };
+        Outcome { run, judgement }
+    }
+
+    #[test]
+    fn the_table_has_a_row_per_run_and_each_task_its_section() {
+        let judged = Judgement {
+            success: false,
+            final_cost: 48.94204,
+            iterations_to_success: None,
+            notes: vec!["condition 0: task test failed".into()],
+        };
+        let tasks = [TaskResults {
+            name: "swim".into(),
+            config: "configs/swim.toml".into(),
+            outcomes: vec![
+                outcome(Algorithm::Cgps, None, true),
+                outcome(Algorithm::Dagger, Some(judged), false),
+            ],
+            rendered: false,
+        }];
+        let md = generated("cgps experiment spec.toml", &tasks);
+        assert!(md.starts_with(CRITERIA), "{md}");
+        assert!(md.contains("Regenerate this part with:\n\n    cgps experiment spec.toml\n\n"));
+        assert!(md.contains(&format!("{TABLE_HEADER}| swim | cgps | no (no policy) |")), "{md}");
+        assert!(md.contains("| swim | cgps | no (no policy) | — | — | — | 0 | 12 s |\n"), "{md}");
+        assert!(md.contains("| swim | dagger | no | 48.9420 | — | — | 0 | 12 s (earlier run) |\n"));
+        assert!(
+            md.contains("### swim\n\nConfig: `configs/swim.toml`.\n\n![swim](results/swim.svg)")
+        );
+        assert!(md.contains("No CGPS policy was rendered for this task"), "{md}");
+        assert!(md.contains("- dagger: condition 0: task test failed\n"), "{md}");
+    }
+}

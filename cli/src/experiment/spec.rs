@@ -64,23 +64,59 @@ impl Spec {
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let file: SpecFile =
-            toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        Self::parse(&text, path.parent().unwrap_or(Path::new(".")))
+            .with_context(|| format!("{}", path.display()))
+    }
+
+    /// Parses and checks a spec's text; its tasks' configs are relative to `base`.
+    fn parse(text: &str, base: &Path) -> anyhow::Result<Self> {
+        let file: SpecFile = toml::from_str(text)?;
         if !(file.max_cost.is_finite() && file.max_cost > 0.0) {
-            bail!("{}: max_cost must be a finite value > 0", path.display());
+            bail!("max_cost must be a finite value > 0");
         }
         let methods = file
             .methods
             .iter()
             .map(|m| parse_method(m).map_err(anyhow::Error::msg))
             .collect::<anyhow::Result<_>>()
-            .with_context(|| format!("{}: methods", path.display()))?;
-        let base = path.parent().unwrap_or(Path::new("."));
+            .context("methods")?;
         let tasks = file
             .task
             .into_iter()
             .map(|t| Task { name: t.name, config: base.join(t.config) })
             .collect();
         Ok(Spec { max_cost: file.max_cost, methods, tasks })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SPEC: &str = "max_cost = 1e4\nmethods = [\"dagger\", \"cgps\"]\n\
+        [[task]]\nname = \"swimmer-5\"\nconfig = \"swimmer-5.toml\"\n";
+
+    #[test]
+    fn a_spec_keeps_its_order_and_finds_its_configs_beside_it() {
+        let spec = Spec::parse(SPEC, Path::new("configs")).expect("parses");
+        assert_eq!(spec.max_cost, 1e4);
+        assert_eq!(spec.methods, [Algorithm::Dagger, Algorithm::Cgps]);
+        assert_eq!(spec.tasks.len(), 1);
+        assert_eq!(spec.tasks[0].name, "swimmer-5");
+        assert_eq!(spec.tasks[0].config, Path::new("configs/swimmer-5.toml"));
+    }
+
+    #[test]
+    fn a_bad_clamp_an_unknown_method_or_a_typo_is_an_error() {
+        let base = Path::new(".");
+        for max_cost in ["0.0", "-1.0", "nan", "inf"] {
+            let text = SPEC.replace("1e4", max_cost);
+            let e = Spec::parse(&text, base).expect_err(max_cost);
+            assert!(e.to_string().contains("max_cost"), "{e}");
+        }
+        let e = Spec::parse(&SPEC.replace("\"dagger\"", "\"daggr\""), base).expect_err("method");
+        assert!(format!("{e:#}").contains("unknown method \"daggr\"; one of cgps,"), "{e:#}");
+        let e = Spec::parse(&SPEC.replace("max_cost", "max_costs"), base).expect_err("typo");
+        assert!(format!("{e:#}").contains("max_costs"), "{e:#}");
     }
 }
