@@ -3,13 +3,10 @@
 //!
 //! Run: `cargo bench -p cgps-core --bench cgps_iteration`
 
-#[path = "../tests/common/point_mass.rs"]
-mod point_mass;
-
 use std::time::Instant;
 
 use cgps_core::cgps::{Algorithm, Cgps, CgpsConfig, IterationTimings, run_iteration};
-use point_mass::{PointMassTask, initial_trajectories};
+use cgps_testkit::point_mass::{PointMassTask, initial_trajectories};
 
 fn main() {
     let threads = [1usize, 2];

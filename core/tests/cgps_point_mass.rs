@@ -2,14 +2,12 @@
 //! that must come to rest at the origin, from 4 training and 2 held-out initial positions,
 //! with a nonlinear (softplus) policy of 12 hidden units.
 
-#[path = "common/point_mass.rs"]
-mod point_mass;
-
 use cgps_core::cgps::{Algorithm, Cgps, CgpsConfig, IterationRecord, run_in_process};
 use cgps_core::problem::{Problem, Split};
 use cgps_core::{ilqg, sampling};
+use cgps_testkit::point_mass::{HORIZON, PointMassTask, initial_trajectories};
+use cgps_testkit::reference::trajectory_cost;
 use nalgebra::DVector;
-use point_mass::{HORIZON, PointMassTask, initial_trajectories};
 
 fn config(algorithm: Algorithm, iterations: u64) -> CgpsConfig {
     let mut config = CgpsConfig {
@@ -100,7 +98,7 @@ fn zero_action_cost(task: &PointMassTask, i: usize) -> f64 {
     let (xs, us) =
         sampling::rollout(c.dynamics, c.initial.mean(), HORIZON, &mut |_, _| DVector::zeros(2))
             .expect("rollout");
-    xs.iter().zip(&us).enumerate().map(|(t, (x, u))| c.cost.value(t, x, u)).sum()
+    trajectory_cost(c.cost, &xs, &us)
 }
 
 #[test]

@@ -2,15 +2,12 @@
 //! demonstration fit). The fitted policy is what iteration 0's jobs carry, and the fit is
 //! refused once the run has started, leaving it unchanged.
 
-#[path = "common/point_mass.rs"]
-mod point_mass;
-
 use cgps_core::PolicyLinearization;
 use cgps_core::cgps::{Cgps, CgpsConfig, run_iteration};
 use cgps_core::error::CoreError;
 use cgps_core::fit::{FitData, FitGroup, FitParams};
+use cgps_testkit::point_mass::{PointMassTask, initial_trajectories};
 use nalgebra::{DMatrix, DVector};
-use point_mass::{PointMassTask, initial_trajectories};
 
 /// A known linear controller u = −K x on a grid of states: the data to pretrain on.
 fn controller_data() -> (FitData, DMatrix<f64>) {

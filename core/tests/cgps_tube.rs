@@ -1,16 +1,13 @@
 //! q's tube (`[cgps.tube]`): which samples stay in the policy fit and the KL estimates,
 //! checked on hand-computed distances, and its effect on a CGPS run.
 
-#[path = "common/point_mass.rs"]
-mod point_mass;
-
 use cgps_core::cgps::tube::{TubeParams, in_tube};
 use cgps_core::cgps::{Cgps, CgpsConfig, run_in_process};
 use cgps_core::error::CoreError;
 use cgps_core::sampling::SampleSource;
 use cgps_core::trajectory::{InitialState, TrajectoryDistribution, TrajectoryParts};
+use cgps_testkit::point_mass::{PointMassTask, initial_trajectories};
 use nalgebra::{DMatrix, DVector, dvector};
-use point_mass::{PointMassTask, initial_trajectories};
 
 /// n = 2, m = 1, T = 3; x̂_t = (t, 0) and S_t = diag(1, 4) at every step.
 fn q() -> TrajectoryDistribution {

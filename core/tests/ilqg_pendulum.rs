@@ -1,13 +1,14 @@
 //! iLQG: pendulum swing-up convergence with a monotone cost, exactness on a linear-quadratic
 //! problem, and typed errors (bad input, Q_uu indefinite after the maximum regularization).
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::CoreError;
 use cgps_core::ilqg::{self, IlqgParams};
+use cgps_testkit::assert_err;
+use cgps_testkit::costs::{QuadCost, SwingUpCost};
+use cgps_testkit::random::{random_linear_system, random_spd};
+use cgps_testkit::reference::lqr;
+use cgps_testkit::systems::{Exploding, LinearSystem, Pendulum};
 use nalgebra::{DMatrix, DVector};
-use systems::{LinearSystem, Pendulum, QuadCost, SwingUpCost, random_matrix, random_spd};
 
 #[test]
 fn pendulum_swing_up_converges_with_non_increasing_cost() {
@@ -39,54 +40,26 @@ fn pendulum_swing_up_converges_with_non_increasing_cost() {
     }
 }
 
-/// Finite-horizon LQR by the Riccati recursion for ℓ = ½xᵀQx + ½uᵀRu, terminal Q_f:
-/// the optimal cost from x0 is ½ x0ᵀ P_0 x0.
-fn lqr_cost(
-    a: &DMatrix<f64>,
-    b: &DMatrix<f64>,
-    q: &DMatrix<f64>,
-    r: &DMatrix<f64>,
-    qf: &DMatrix<f64>,
-    horizon: usize,
-    x0: &DVector<f64>,
-) -> f64 {
-    // The last action only costs: u_{T-1} = 0, P_{T-1} = Q_f.
-    let mut p = qf.clone();
-    for _ in 0..horizon - 1 {
-        let h = r + b.transpose() * &p * b;
-        let g = b.transpose() * &p * a;
-        let k = -h.clone().try_inverse().expect("invertible") * &g;
-        p = q + a.transpose() * &p * a + g.transpose() * &k;
-        p = (&p + p.transpose()) * 0.5;
-    }
-    0.5 * x0.dot(&(&p * x0))
-}
-
 #[test]
 fn linear_quadratic_problem_is_solved_in_one_step() {
     let (n, m, horizon) = (4, 2, 30);
-    let a = DMatrix::identity(n, n) + random_matrix(n, n, 3) * 0.2;
-    let b = random_matrix(n, m, 4);
-    let sys = LinearSystem { a: a.clone(), b: b.clone(), c: DVector::zeros(n) };
-    let (q, r, qf) = (random_spd(n, 5, 0.1), random_spd(m, 6, 0.5), random_spd(n, 7, 1.0));
-    let cost = QuadCost::new(q.clone(), r.clone(), qf.clone(), horizon);
+    let sys = random_linear_system(n, m, 3, 0.0);
+    let cost =
+        QuadCost::new(random_spd(n, 5, 0.1), random_spd(m, 6, 0.5), random_spd(n, 7, 1.0), horizon);
     let x0 = DVector::from_vec(vec![1.0, -2.0, 0.5, 3.0]);
     let u_init: Vec<_> = (0..horizon).map(|t| DVector::from_element(m, (t as f64).sin())).collect();
     let sol = ilqg::optimize(&sys, &cost, &x0, &u_init, &IlqgParams::default()).expect("iLQG runs");
     assert!(sol.converged);
     assert!(sol.cost_history.len() <= 3, "took {} steps", sol.cost_history.len());
-    let optimal = lqr_cost(&a, &b, &q, &r, &qf, horizon, &x0);
+    let optimal = lqr(&sys, &cost, horizon).cost(&x0);
     assert!((sol.cost - optimal).abs() < 1e-8 * optimal, "{} vs LQR {}", sol.cost, optimal);
 }
 
 #[test]
 fn indefinite_quu_after_max_regularization_names_the_time_step() {
     let horizon = 8;
-    let sys = LinearSystem {
-        a: DMatrix::identity(2, 2),
-        b: DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
-        c: DVector::zeros(2),
-    };
+    let sys =
+        LinearSystem::new(DMatrix::identity(2, 2), DMatrix::from_row_slice(2, 1, &[0.0, 1.0]));
     let mut cost = QuadCost::new(
         DMatrix::identity(2, 2),
         DMatrix::identity(1, 1),
@@ -97,7 +70,7 @@ fn indefinite_quu_after_max_regularization_names_the_time_step() {
     let params = IlqgParams { mu_max: 1e4, ..IlqgParams::default() };
     let x0 = DVector::from_vec(vec![1.0, 0.0]);
     let result = ilqg::optimize(&sys, &cost, &x0, &vec![DVector::zeros(1); horizon], &params);
-    crate::assert_err!(result, CoreError::IndefiniteQuu { t: 3, .. });
+    assert_err!(result, CoreError::IndefiniteQuu { t: 3, .. });
 }
 
 #[test]
@@ -107,33 +80,30 @@ fn bad_inputs_are_typed_errors() {
     let x0 = DVector::zeros(2);
     let u = vec![DVector::zeros(1); 10];
     let p = IlqgParams::default();
-    crate::assert_err!(
+    assert_err!(
         ilqg::optimize(&pendulum, &cost, &DVector::zeros(3), &u, &p),
         CoreError::DimensionMismatch { .. }
     );
-    crate::assert_err!(
+    assert_err!(
         ilqg::optimize(&pendulum, &cost, &DVector::from_element(2, f64::NAN), &u, &p),
         CoreError::NonFinite { .. }
     );
     let mut bad_u = u.clone();
     bad_u[4] = DVector::zeros(2);
-    crate::assert_err!(
+    assert_err!(
         ilqg::optimize(&pendulum, &cost, &x0, &bad_u, &p),
         CoreError::DimensionMismatch { .. }
     );
     bad_u[4] = DVector::from_element(1, f64::INFINITY);
-    crate::assert_err!(
-        ilqg::optimize(&pendulum, &cost, &x0, &bad_u, &p),
-        CoreError::NonFinite { .. }
-    );
-    crate::assert_err!(ilqg::optimize(&pendulum, &cost, &x0, &[], &p), CoreError::Empty { .. });
+    assert_err!(ilqg::optimize(&pendulum, &cost, &x0, &bad_u, &p), CoreError::NonFinite { .. });
+    assert_err!(ilqg::optimize(&pendulum, &cost, &x0, &[], &p), CoreError::Empty { .. });
     let wrong_cost = QuadCost::new(
         DMatrix::identity(3, 3),
         DMatrix::identity(1, 1),
         DMatrix::identity(3, 3),
         10,
     );
-    crate::assert_err!(
+    assert_err!(
         ilqg::optimize(&pendulum, &wrong_cost, &x0, &u, &p),
         CoreError::DimensionMismatch { .. }
     );
@@ -145,17 +115,14 @@ fn bad_inputs_are_typed_errors() {
         IlqgParams { mu_init: f64::NAN, ..p.clone() },
         IlqgParams { tolerance: -1.0, ..p.clone() },
     ] {
-        crate::assert_err!(
+        assert_err!(
             ilqg::optimize(&pendulum, &cost, &x0, &u, &bad),
             CoreError::InvalidParameter { .. }
         );
     }
     // A simulator that blows up during the initial rollout.
-    let exploding = systems::Exploding { bad_t: 2 };
-    crate::assert_err!(
-        ilqg::optimize(&exploding, &cost, &x0, &u, &p),
-        CoreError::Dynamics { t: 2, .. }
-    );
+    let exploding = Exploding { bad_t: 2 };
+    assert_err!(ilqg::optimize(&exploding, &cost, &x0, &u, &p), CoreError::Dynamics { t: 2, .. });
 }
 
 #[test]

@@ -1,13 +1,13 @@
 //! Finite-difference linearization against analytic Jacobians, determinism across thread
 //! counts, and typed errors on bad input.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::linearize::{self, FdMethod, FdParams};
 use cgps_core::{CoreError, Dynamics};
+use cgps_testkit::assert_err;
+use cgps_testkit::costs::QuadCost;
+use cgps_testkit::random::{random_matrix, random_spd};
+use cgps_testkit::systems::{Coupled, Exploding, LinearSystem, Pendulum};
 use nalgebra::{DMatrix, DVector};
-use systems::{Coupled, Exploding, LinearSystem, Pendulum, QuadCost, random_matrix, random_spd};
 
 fn trajectory(
     n: usize,
@@ -213,61 +213,58 @@ fn bad_inputs_are_typed_errors() {
     // A state of the wrong length.
     let mut bad_x = x.clone();
     bad_x[2] = DVector::zeros(3);
-    crate::assert_err!(
+    assert_err!(
         linearize::linearize(&pendulum, &bad_x, &u, &fd, &zero),
         CoreError::DimensionMismatch { .. }
     );
     // Fewer actions than states.
-    crate::assert_err!(
+    assert_err!(
         linearize::linearize(&pendulum, &x, &u[..4], &fd, &zero),
         CoreError::DimensionMismatch { .. }
     );
     // NaN and infinity.
     let mut bad_u = u.clone();
     bad_u[1][0] = f64::NAN;
-    crate::assert_err!(
+    assert_err!(
         linearize::linearize(&pendulum, &x, &bad_u, &fd, &zero),
         CoreError::NonFinite { .. }
     );
     bad_x = x.clone();
     bad_x[0][1] = f64::INFINITY;
-    crate::assert_err!(
+    assert_err!(
         linearize::linearize(&pendulum, &bad_x, &u, &fd, &zero),
         CoreError::NonFinite { .. }
     );
     // Noise of the wrong shape, and an indefinite one.
-    crate::assert_err!(
+    assert_err!(
         linearize::linearize(&pendulum, &x, &u, &fd, &DMatrix::zeros(3, 3)),
         CoreError::DimensionMismatch { .. }
     );
     let indefinite = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
-    crate::assert_err!(
+    assert_err!(
         linearize::linearize(&pendulum, &x, &u, &fd, &indefinite),
         CoreError::NotPositiveDefinite { .. }
     );
     // An invalid step.
     for epsilon in [0.0, -1e-6, f64::NAN, 2.0] {
         let fd = FdParams { method: FdMethod::Forward, epsilon };
-        crate::assert_err!(
+        assert_err!(
             linearize::linearize(&pendulum, &x, &u, &fd, &zero),
             CoreError::InvalidParameter { .. }
         );
     }
     // Empty trajectory.
-    crate::assert_err!(
-        linearize::linearize(&pendulum, &[], &[], &fd, &zero),
-        CoreError::Empty { .. }
-    );
+    assert_err!(linearize::linearize(&pendulum, &[], &[], &fd, &zero), CoreError::Empty { .. });
     // A simulator blow-up names the first bad time step, for any thread count.
     let exploding = Exploding { bad_t: 3 };
-    crate::assert_err!(
+    assert_err!(
         linearize::linearize(&exploding, &x, &u, &fd, &zero),
         CoreError::Dynamics { t: 3, .. }
     );
     // A cost of the wrong dimension.
     let cost =
         QuadCost::new(random_spd(3, 5, 0.1), random_spd(1, 6, 0.1), random_spd(3, 7, 0.1), 5);
-    crate::assert_err!(linearize::expand_cost(&cost, &x, &u), CoreError::DimensionMismatch { .. });
+    assert_err!(linearize::expand_cost(&cost, &x, &u), CoreError::DimensionMismatch { .. });
 }
 
 #[test]

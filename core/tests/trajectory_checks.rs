@@ -5,6 +5,7 @@
 //! so the checks of the steps before it have passed and reused their buffers.
 
 use cgps_core::{CoreError, InitialState, TrajectoryDistribution, TrajectoryParts};
+use cgps_testkit::trajectories::{smooth_parts, spd};
 use nalgebra::{DMatrix, DVector};
 
 const T: usize = 40;
@@ -13,21 +14,8 @@ const M: usize = 6;
 /// The time step that gets the bad value.
 const BAD_T: usize = 23;
 
-/// A symmetric positive definite k×k matrix with diagonal `s`.
-fn spd(k: usize, s: f64) -> DMatrix<f64> {
-    DMatrix::from_fn(k, k, |a, b| if a == b { s } else { s * 0.01 / (1 + a + b) as f64 })
-}
-
 fn parts() -> TrajectoryParts {
-    let initial = InitialState::new(DVector::from_element(N, 0.1), spd(N, 1e-3)).expect("valid");
-    TrajectoryParts {
-        x_hat: (0..T).map(|k| DVector::from_fn(N, |a, _| (k + a) as f64 * 1e-3)).collect(),
-        u_hat: (0..T).map(|k| DVector::from_fn(M, |a, _| (k * a) as f64 * 1e-4)).collect(),
-        big_k: (0..T).map(|_| DMatrix::from_fn(M, N, |a, b| ((a + b) % 5) as f64 * 0.1)).collect(),
-        a_cov: (0..T).map(|_| spd(M, 0.5)).collect(),
-        s_cov: (0..T).map(|_| spd(N, 0.1)).collect(),
-        initial,
-    }
+    smooth_parts(T, N, M, 0.1)
 }
 
 fn refused(p: TrajectoryParts) -> CoreError {

@@ -2,26 +2,12 @@
 //! count (one per job and condition), while the serialized form, equality and taking a value
 //! apart are those of the fields themselves.
 
-use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
-use nalgebra::{DMatrix, DVector};
-
-fn parts(t: usize, n: usize, m: usize) -> TrajectoryParts {
-    let spd = |k: usize, s: f64| {
-        DMatrix::from_fn(k, k, |a, b| if a == b { s } else { s * 0.01 / (1 + a + b) as f64 })
-    };
-    TrajectoryParts {
-        x_hat: (0..t).map(|k| DVector::from_fn(n, |a, _| (k + a) as f64 * 1e-3)).collect(),
-        u_hat: (0..t).map(|k| DVector::from_fn(m, |a, _| (k * a) as f64 * 1e-4)).collect(),
-        big_k: (0..t).map(|k| DMatrix::from_fn(m, n, |a, b| (k + a + b) as f64 * 0.1)).collect(),
-        a_cov: (0..t).map(|k| spd(m, 0.5 + k as f64)).collect(),
-        s_cov: (0..t).map(|k| spd(n, 0.1 + k as f64)).collect(),
-        initial: InitialState::new(DVector::from_element(n, 0.3), spd(n, 1e-3)).expect("valid"),
-    }
-}
+use cgps_core::TrajectoryDistribution;
+use cgps_testkit::trajectories::smooth_parts;
 
 #[test]
 fn clones_share_the_fields() {
-    let q = TrajectoryDistribution::new(parts(7, 4, 2)).expect("valid");
+    let q = TrajectoryDistribution::new(smooth_parts(7, 4, 2, 0.3)).expect("valid");
     let c = q.clone();
     assert!(std::ptr::eq(q.s_cov().as_ptr(), c.s_cov().as_ptr()), "a clone copied S_t");
     assert!(std::ptr::eq(q.x_hat().as_ptr(), c.x_hat().as_ptr()), "a clone copied x̂_t");
@@ -30,7 +16,7 @@ fn clones_share_the_fields() {
 
 #[test]
 fn taking_a_shared_value_apart_copies_and_leaves_the_other_unchanged() {
-    let p = parts(7, 4, 2);
+    let p = smooth_parts(7, 4, 2, 0.3);
     let q = TrajectoryDistribution::new(p.clone()).expect("valid");
     let mut taken = q.clone().into_parts();
     assert_eq!(taken, p);
@@ -46,7 +32,7 @@ fn taking_a_shared_value_apart_copies_and_leaves_the_other_unchanged() {
 
 #[test]
 fn serializes_exactly_as_its_parts_and_checks_on_the_way_back() {
-    let p = parts(5, 3, 2);
+    let p = smooth_parts(5, 3, 2, 0.3);
     let q = TrajectoryDistribution::new(p.clone()).expect("valid");
     let json = serde_json::to_string(&q).expect("serializes");
     assert_eq!(json, serde_json::to_string(&p).expect("serializes"));

@@ -1,13 +1,11 @@
 //! The closed-form Eq. 8 against its residual, an independent Newton solve of the matrix
 //! equation, and its limits λ = 0 and λ → ∞.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::CoreError;
 use cgps_core::trajopt::eq8;
+use cgps_testkit::assert_err;
+use cgps_testkit::random::{random_matrix, random_spd};
 use nalgebra::{DMatrix, DVector};
-use systems::{random_matrix, random_spd};
 
 const LAMBDAS: [f64; 5] = [0.0, 0.3, 1.0, 10.0, 1e4];
 
@@ -113,26 +111,20 @@ fn bad_inputs_are_typed_errors() {
     let (q, m) = problem(1);
     let mut indefinite = q.clone();
     indefinite[(2, 2)] = -5.0;
-    crate::assert_err!(eq8::solve(&indefinite, &m, 1.0), CoreError::NotPositiveDefinite { .. });
-    crate::assert_err!(
-        eq8::solve(&q, &DMatrix::zeros(5, 5), 1.0),
-        CoreError::DimensionMismatch { .. }
-    );
-    crate::assert_err!(
-        eq8::solve(&DMatrix::zeros(6, 5), &m, 1.0),
-        CoreError::DimensionMismatch { .. }
-    );
+    assert_err!(eq8::solve(&indefinite, &m, 1.0), CoreError::NotPositiveDefinite { .. });
+    assert_err!(eq8::solve(&q, &DMatrix::zeros(5, 5), 1.0), CoreError::DimensionMismatch { .. });
+    assert_err!(eq8::solve(&DMatrix::zeros(6, 5), &m, 1.0), CoreError::DimensionMismatch { .. });
     for lambda in [-1.0, f64::NAN, f64::INFINITY] {
-        crate::assert_err!(eq8::solve(&q, &m, lambda), CoreError::InvalidParameter { .. });
+        assert_err!(eq8::solve(&q, &m, lambda), CoreError::InvalidParameter { .. });
     }
     let mut nan = m.clone();
     nan[(0, 1)] = f64::NAN;
-    crate::assert_err!(eq8::solve(&q, &nan, 1.0), CoreError::NonFinite { .. });
+    assert_err!(eq8::solve(&q, &nan, 1.0), CoreError::NonFinite { .. });
     // λ > 1 with a singular M has a singular A: reported, not returned.
     let singular = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 1.0, 1.0, 1.0, 1.0, 0.0]));
-    crate::assert_err!(eq8::solve(&q, &singular, 5.0), CoreError::NotPositiveDefinite { .. });
+    assert_err!(eq8::solve(&q, &singular, 5.0), CoreError::NotPositiveDefinite { .. });
     let not_psd = -DMatrix::<f64>::identity(6, 6);
-    crate::assert_err!(eq8::solve(&q, &not_psd, 0.5), CoreError::NotPositiveDefinite { .. });
+    assert_err!(eq8::solve(&q, &not_psd, 0.5), CoreError::NotPositiveDefinite { .. });
 }
 
 /// Eq. 8 with Q = s·I and M = [[2, 1], [1, 2]] has the closed form A = V diag(a) Vᵀ, where V

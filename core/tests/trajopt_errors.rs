@@ -2,26 +2,26 @@
 //! and infinity, a non-SPD A_t, Q_uu indefinite after the maximum regularization (naming the
 //! time step), failing dynamics, and invalid parameters.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::rng::{self, StreamPurpose};
 use cgps_core::trajopt::{self, PolicyTermsMode, TrajOptParams, lagrangian::CovarianceFactors};
 use cgps_core::{
     CoreError, LinearGaussianPolicy, PolicyLinearization, TrajectoryDistribution, TrajectoryParts,
 };
+use cgps_testkit::assert_err;
+use cgps_testkit::costs::QuadCost;
+use cgps_testkit::random::{random_linear_system, random_spd};
+use cgps_testkit::systems::{Exploding, LinearSystem};
+use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
-use systems::{QuadCost, random_linear_system, random_spd};
 
 const T: usize = 8;
 
-fn problem() -> (systems::LinearSystem, QuadCost, TrajectoryDistribution, LinearGaussianPolicy) {
+fn problem() -> (LinearSystem, QuadCost, TrajectoryDistribution, LinearGaussianPolicy) {
     let sys = random_linear_system(3, 2, 5, 0.0);
     let cost =
         QuadCost::new(random_spd(3, 6, 0.2), random_spd(2, 7, 0.5), random_spd(3, 8, 1.0), T);
     let x0 = DVector::from_vec(vec![1.0, 0.0, -1.0]);
-    let q =
-        systems::open_loop_q(&sys, &x0, &vec![DVector::zeros(2); T], &DMatrix::zeros(3, 3), 1.0);
+    let q = open_loop_q(&sys, &x0, &vec![DVector::zeros(2); T], &DMatrix::zeros(3, 3), 1.0);
     let pi =
         LinearGaussianPolicy::new(DMatrix::zeros(2, 3), DVector::zeros(2), DMatrix::identity(2, 2))
             .expect("policy");
@@ -44,43 +44,31 @@ fn wrong_shapes_and_bad_lambda_are_typed_errors() {
         trajopt::optimize_iteration(&q, sys, cost, pi, lambda, &p, &mut rng())
     };
     let wrong_sys = random_linear_system(4, 2, 5, 0.0);
-    crate::assert_err!(
-        run(&wrong_sys, &cost, Some(&pi), &lambda),
-        CoreError::DimensionMismatch { .. }
-    );
+    assert_err!(run(&wrong_sys, &cost, Some(&pi), &lambda), CoreError::DimensionMismatch { .. });
     let wrong_cost =
         QuadCost::new(random_spd(3, 6, 0.2), random_spd(1, 7, 0.5), random_spd(3, 8, 1.0), T);
-    crate::assert_err!(
-        run(&sys, &wrong_cost, Some(&pi), &lambda),
-        CoreError::DimensionMismatch { .. }
-    );
+    assert_err!(run(&sys, &wrong_cost, Some(&pi), &lambda), CoreError::DimensionMismatch { .. });
     let wrong_pi =
         LinearGaussianPolicy::new(DMatrix::zeros(2, 4), DVector::zeros(2), DMatrix::identity(2, 2))
             .expect("policy");
-    crate::assert_err!(
-        run(&sys, &cost, Some(&wrong_pi), &lambda),
-        CoreError::DimensionMismatch { .. }
-    );
-    crate::assert_err!(
-        run(&sys, &cost, Some(&pi), &lambda[..T - 1]),
-        CoreError::DimensionMismatch { .. }
-    );
+    assert_err!(run(&sys, &cost, Some(&wrong_pi), &lambda), CoreError::DimensionMismatch { .. });
+    assert_err!(run(&sys, &cost, Some(&pi), &lambda[..T - 1]), CoreError::DimensionMismatch { .. });
     for bad in [f64::NAN, -1.0, f64::INFINITY] {
         let mut l = lambda.clone();
         l[3] = bad;
-        crate::assert_err!(run(&sys, &cost, Some(&pi), &l), CoreError::InvalidParameter { .. });
+        assert_err!(run(&sys, &cost, Some(&pi), &l), CoreError::InvalidParameter { .. });
     }
     // Without a policy λ is ignored.
     assert!(run(&sys, &cost, None, &[]).is_ok());
     // max_entropy_distribution checks its nominal.
     let mut x = q.x_hat().to_vec();
     x[2] = DVector::zeros(5);
-    crate::assert_err!(
+    assert_err!(
         trajopt::max_entropy_distribution(&sys, &cost, q.initial(), &x, q.u_hat(), &p),
         CoreError::DimensionMismatch { .. }
     );
     x[2] = DVector::from_element(3, f64::NAN);
-    crate::assert_err!(
+    assert_err!(
         trajopt::max_entropy_distribution(&sys, &cost, q.initial(), &x, q.u_hat(), &p),
         CoreError::NonFinite { .. }
     );
@@ -113,7 +101,7 @@ fn non_finite_values_are_typed_errors() {
     let lambda = vec![1.0; T];
     for mode in [PolicyTermsMode::Laplace, PolicyTermsMode::MonteCarlo { samples: 3 }] {
         let p = TrajOptParams { policy_terms: mode, ..TrajOptParams::default() };
-        crate::assert_err!(
+        assert_err!(
             trajopt::optimize_iteration(&q, &sys, &cost, Some(&NanPolicy), &lambda, &p, &mut rng()),
             CoreError::NonFinite { .. }
         );
@@ -121,9 +109,9 @@ fn non_finite_values_are_typed_errors() {
     // A NaN in q itself cannot even be constructed.
     let mut parts = q.clone().into_parts();
     parts.u_hat[4][1] = f64::NAN;
-    crate::assert_err!(TrajectoryDistribution::new(parts), CoreError::NonFinite { .. });
+    assert_err!(TrajectoryDistribution::new(parts), CoreError::NonFinite { .. });
     // Dynamics that blow up during linearization name the time step.
-    let exploding = systems::Exploding { bad_t: 3 };
+    let exploding = Exploding { bad_t: 3 };
     let cost2 =
         QuadCost::new(DMatrix::identity(2, 2), DMatrix::identity(1, 1), DMatrix::identity(2, 2), T);
     let q2 = TrajectoryDistribution::new(TrajectoryParts {
@@ -135,7 +123,7 @@ fn non_finite_values_are_typed_errors() {
         initial: cgps_core::InitialState::deterministic(DVector::zeros(2)).expect("initial"),
     })
     .expect("valid q");
-    crate::assert_err!(
+    assert_err!(
         trajopt::optimize_iteration(
             &q2,
             &exploding,
@@ -154,14 +142,8 @@ fn non_spd_a_cov_is_a_typed_error_with_the_time_step() {
     let (_, _, q, _) = problem();
     let mut parts = q.into_parts();
     parts.a_cov[5] = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -0.1]);
-    crate::assert_err!(
-        CovarianceFactors::new(&parts.a_cov),
-        CoreError::NotPositiveDefinite { t: 5, .. }
-    );
-    crate::assert_err!(
-        TrajectoryDistribution::new(parts),
-        CoreError::NotPositiveDefinite { t: 5, .. }
-    );
+    assert_err!(CovarianceFactors::new(&parts.a_cov), CoreError::NotPositiveDefinite { t: 5, .. });
+    assert_err!(TrajectoryDistribution::new(parts), CoreError::NotPositiveDefinite { t: 5, .. });
 }
 
 #[test]
@@ -170,15 +152,15 @@ fn indefinite_quu_after_max_regularization_names_the_time_step() {
     cost.r_override = Some((3, DMatrix::identity(2, 2) * -1e8));
     let p = TrajOptParams { mu_max: 1e4, ..TrajOptParams::default() };
     let lambda = vec![1.0; T];
-    crate::assert_err!(
+    assert_err!(
         trajopt::optimize_iteration(&q, &sys, &cost, Some(&pi), &lambda, &p, &mut rng()),
         CoreError::IndefiniteQuu { t: 3, .. }
     );
-    crate::assert_err!(
+    assert_err!(
         trajopt::optimize_iteration(&q, &sys, &cost, None, &[], &p, &mut rng()),
         CoreError::IndefiniteQuu { t: 3, .. }
     );
-    crate::assert_err!(
+    assert_err!(
         trajopt::max_entropy_distribution(&sys, &cost, q.initial(), q.x_hat(), q.u_hat(), &p),
         CoreError::IndefiniteQuu { t: 3, .. }
     );
@@ -205,7 +187,7 @@ fn invalid_parameters_are_rejected() {
         TrajOptParams { sigma_floor: 0.0, ..d.clone() },
         TrajOptParams { fd: cgps_core::linearize::FdParams { epsilon: 0.0, ..d.fd }, ..d.clone() },
     ] {
-        crate::assert_err!(bad.validate(), CoreError::InvalidParameter { .. });
+        assert_err!(bad.validate(), CoreError::InvalidParameter { .. });
     }
     assert!(d.validate().is_ok());
 }

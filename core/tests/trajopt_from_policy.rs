@@ -4,16 +4,14 @@
 //! and its KL from the policy is zero; on a nonlinear policy K_t is the policy's Jacobian at
 //! x̂_t, checked by finite differences.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::kl::policy_kl;
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{StreamPurpose, stream};
 use cgps_core::trajopt::{TrajOptParams, policy_distribution};
 use cgps_core::{InitialState, LinearGaussianPolicy, PolicyLinearization};
+use cgps_testkit::random::{random_linear_system, random_matrix, random_spd};
+use cgps_testkit::reference::closed_loop_covariances;
 use nalgebra::{DMatrix, DVector};
-use systems::{random_linear_system, random_matrix, random_spd};
 
 const HORIZON: usize = 12;
 
@@ -35,24 +33,23 @@ fn a_linear_policy_on_a_linear_system_matches_the_closed_form() {
     let q = policy_distribution(&sys, &policy, &initial, HORIZON, &params)
         .expect("policy distribution");
 
-    let closed = &sys.a + &sys.b * &gain;
     let noise = DMatrix::identity(n, n) * 1e-4;
+    let (gains, sigmas) = (vec![gain.clone(); HORIZON], vec![sigma.clone(); HORIZON]);
+    let s_cov = closed_loop_covariances(&sys, &gains, &sigmas, initial.cov(), &noise);
     let mut x = initial.mean().clone();
-    let mut s = initial.cov().clone();
-    for t in 0..HORIZON {
+    for (t, s) in s_cov.iter().enumerate() {
         let u = &gain * &x + &offset;
         assert!((&q.x_hat()[t] - &x).norm() < 1e-12, "x̂ at t = {t}");
         assert!((&q.u_hat()[t] - &u).norm() < 1e-12, "û at t = {t}");
         assert!((&q.big_k()[t] - &gain).norm() < 1e-12, "K at t = {t}");
         assert_eq!(q.a_cov()[t], sigma, "A at t = {t}");
-        assert!((&q.s_cov()[t] - &s).norm() < 1e-9 * (1.0 + s.norm()), "S at t = {t}");
+        assert!((&q.s_cov()[t] - s).norm() < 1e-9 * (1.0 + s.norm()), "S at t = {t}");
         // The policy and q agree at every state: the KL is zero at any samples.
         let samples =
             DMatrix::from_fn(n, 3, |r, c| x[r] + 0.1 * (c as f64 - 1.0) * (r as f64 + 1.0));
         let kl = policy_kl(&policy, &q, t, &samples).expect("policy kl");
         assert!(kl.abs() < 1e-10, "KL at t = {t}: {kl}");
         x = &sys.a * &x + &sys.b * &u + &sys.c;
-        s = &closed * &s * closed.transpose() + &sys.b * &sigma * sys.b.transpose() + &noise;
     }
 }
 

@@ -2,23 +2,23 @@
 //! closed-form Lagrangian of a linear-Gaussian system, written here independently: S_t is
 //! propagated forward from the perturbed quantity and every term of L(q) is summed directly.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::linearize::{self, FdParams};
 use cgps_core::trajopt::{self, PolicyTerms};
 use cgps_core::{
     LinearGaussianPolicy, PolicyLinearization, TrajectoryDistribution, TrajectoryParts,
 };
+use cgps_testkit::costs::QuadCost;
+use cgps_testkit::random::{random_linear_system, random_matrix, random_spd};
+use cgps_testkit::reference::closed_loop_covariances;
+use cgps_testkit::systems::LinearSystem;
 use nalgebra::{DMatrix, DVector};
-use systems::{QuadCost, random_linear_system, random_matrix, random_spd};
 
 const N: usize = 3;
 const M: usize = 2;
 const T: usize = 5;
 
 struct Setup {
-    sys: systems::LinearSystem,
+    sys: LinearSystem,
     cost: QuadCost,
     policy: LinearGaussianPolicy,
     lambda: Vec<f64>,
@@ -64,23 +64,15 @@ struct Vars {
     s_override: Option<(usize, DMatrix<f64>)>,
 }
 
-/// S_t forward: S_{t+1} = (A + B K) S (A + B K)ᵀ + B A_t Bᵀ + F, restarting from the override.
+/// S_t forward by the closed-loop propagation, restarting from the override at its step.
 fn propagate(s: &Setup, v: &Vars) -> Vec<DMatrix<f64>> {
-    let mut out = vec![s.s0.clone()];
-    for t in 0..T - 1 {
-        if let Some((ts, ov)) = v.s_override.as_ref().filter(|(ts, _)| *ts == t) {
-            debug_assert_eq!(*ts, t);
-            out[t] = ov.clone();
-        }
-        let closed = &s.sys.a + &s.sys.b * &v.big_k[t];
-        out.push(
-            &closed * &out[t] * closed.transpose()
-                + &s.sys.b * &v.a_cov[t] * s.sys.b.transpose()
-                + &s.noise,
-        );
-    }
-    if let Some((_, ov)) = v.s_override.as_ref().filter(|(ts, _)| *ts == T - 1) {
-        out[T - 1] = ov.clone();
+    let from = |t: usize, s_t: &DMatrix<f64>| {
+        closed_loop_covariances(&s.sys, &v.big_k[t..], &v.a_cov[t..], s_t, &s.noise)
+    };
+    let mut out = from(0, &s.s0);
+    if let Some((t, s_t)) = &v.s_override {
+        out.truncate(*t);
+        out.extend(from(*t, s_t));
     }
     out
 }

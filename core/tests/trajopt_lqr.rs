@@ -2,41 +2,13 @@
 //! independent Riccati recursion, A_t = Q_uu,t⁻¹, the optimal mean, and S_t propagated by the
 //! closed-loop model.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::rng::{self, StreamPurpose};
 use cgps_core::trajopt::{self, TrajOptParams};
+use cgps_testkit::costs::QuadCost;
+use cgps_testkit::random::{random_linear_system, random_matrix, random_spd};
+use cgps_testkit::reference::{closed_loop_covariances, lqr};
+use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
-use systems::{QuadCost, random_linear_system, random_matrix, random_spd};
-
-struct Lqr {
-    gains: Vec<DMatrix<f64>>,
-    q_uu_inv: Vec<DMatrix<f64>>,
-}
-
-/// Riccati recursion for ℓ_t = ½xᵀQx + ½uᵀRu + uᵀNx (Q_f at t = T − 1), x' = A x + B u.
-fn lqr(a: &DMatrix<f64>, b: &DMatrix<f64>, cost: &QuadCost, horizon: usize) -> Lqr {
-    let (r, n_cross) = (&cost.r, &cost.n_cross);
-    let r_inv = r.clone().try_inverse().expect("R invertible");
-    // Last step: only the cost, so K = −R⁻¹N and P = Q_f − NᵀR⁻¹N.
-    let mut gains = vec![-&r_inv * n_cross];
-    let mut q_uu_inv = vec![r_inv.clone()];
-    let mut p = &cost.q_final - n_cross.transpose() * &r_inv * n_cross;
-    for _ in 0..horizon - 1 {
-        let h = r + b.transpose() * &p * b;
-        let g = n_cross + b.transpose() * &p * a;
-        let h_inv = h.try_inverse().expect("H invertible");
-        let k = -&h_inv * &g;
-        p = &cost.q + a.transpose() * &p * a + g.transpose() * &k;
-        p = (&p + p.transpose()) * 0.5;
-        gains.push(k);
-        q_uu_inv.push(h_inv);
-    }
-    gains.reverse();
-    q_uu_inv.reverse();
-    Lqr { gains, q_uu_inv }
-}
 
 #[test]
 fn lambda_zero_gives_lqr_gains_and_a_equal_q_uu_inverse() {
@@ -49,12 +21,12 @@ fn lambda_zero_gives_lqr_gains_and_a_equal_q_uu_inverse() {
     let cov0 = DMatrix::identity(n, n) * 0.01;
     let u_nominal: Vec<_> =
         (0..horizon).map(|t| DVector::from_element(m, 0.3 * (t as f64).cos())).collect();
-    let q = systems::open_loop_q(&sys, &x0, &u_nominal, &cov0, 1.0);
+    let q = open_loop_q(&sys, &x0, &u_nominal, &cov0, 1.0);
     let params = TrajOptParams { noise_variance: 1e-4, ..TrajOptParams::default() };
     let mut rng = rng::stream(1, 0, 0, StreamPurpose::TrajectorySamples);
     let (q1, report) = trajopt::optimize_iteration(&q, &sys, &cost, None, &[], &params, &mut rng)
         .expect("iteration");
-    let reference = lqr(&sys.a, &sys.b, &cost, horizon);
+    let reference = lqr(&sys, &cost, horizon);
     for t in 0..horizon {
         let k_err = (&q1.big_k()[t] - &reference.gains[t]).amax();
         assert!(k_err < 1e-9, "K_{t} differs from LQR by {k_err:e}");
@@ -71,13 +43,9 @@ fn lambda_zero_gives_lqr_gains_and_a_equal_q_uu_inverse() {
     assert!(report.lagrangian_after.kl.iter().all(|kl| *kl == 0.0));
     // S_t is the closed-loop propagation S' = (A + BK) S (A + BK)ᵀ + B A_t Bᵀ + F.
     let noise = DMatrix::identity(n, n) * 1e-4;
-    let mut s = cov0.clone();
-    for t in 0..horizon {
-        assert!((&q1.s_cov()[t] - &s).amax() < 1e-12, "S_{t}");
-        let closed = &sys.a + &sys.b * &q1.big_k()[t];
-        s = &closed * &s * closed.transpose()
-            + &sys.b * &q1.a_cov()[t] * sys.b.transpose()
-            + &noise;
+    let s_cov = closed_loop_covariances(&sys, q1.big_k(), q1.a_cov(), &cov0, &noise);
+    for (t, s) in s_cov.iter().enumerate() {
+        assert!((&q1.s_cov()[t] - s).amax() < 1e-12, "S_{t}");
     }
     // The λ = 0 distribution around the optimum is the same q.
     let q2 = trajopt::max_entropy_distribution(
@@ -111,7 +79,7 @@ fn affine_dynamics_and_targets_are_handled_in_perturbation_coordinates() {
     cost.x_target = DVector::from_vec(vec![2.0, -1.0, 0.5]);
     cost.u_target = DVector::from_vec(vec![0.3, -0.2]);
     let x0 = DVector::from_vec(vec![-1.0, 0.5, 1.0]);
-    let q = systems::open_loop_q(
+    let q = open_loop_q(
         &sys,
         &x0,
         &vec![DVector::from_element(m, 1.0); horizon],

@@ -5,9 +5,6 @@
 //! - the covariance pass propagated S_t with gains chosen for the previous linearization,
 //!   unstable in the new one, and two passes did not recover from the exploded S_t.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::linearize::{FdParams, expand_cost, linearize};
 use cgps_core::trajopt::TrajOptParams;
 use cgps_core::trajopt::backward::MeanPass;
@@ -16,8 +13,10 @@ use cgps_core::trajopt::lagrangian::CovarianceFactors;
 use cgps_core::trajopt::line_search::{Merit, line_search};
 use cgps_core::trajopt::policy_terms::{PolicySource, PolicyTerms};
 use cgps_core::{LinearGaussianPolicy, PolicyLinearization};
+use cgps_testkit::costs::QuadCost;
+use cgps_testkit::systems::LinearSystem;
+use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
-use systems::{LinearSystem, QuadCost};
 
 /// μπ(x) = a tanh(b x₀) in every action entry, Σπ = I: a steep gain a·b at x = 0 that
 /// vanishes a few 1/b away, like a saturating network.
@@ -46,7 +45,7 @@ impl PolicyLinearization for Saturating {
 }
 
 fn integrator() -> LinearSystem {
-    LinearSystem { a: DMatrix::identity(1, 1), b: DMatrix::identity(1, 1), c: DVector::zeros(1) }
+    LinearSystem::new(DMatrix::identity(1, 1), DMatrix::identity(1, 1))
 }
 
 fn unit_cost(horizon: usize) -> QuadCost {
@@ -60,13 +59,7 @@ fn search_from(x0: f64, k0: f64) -> f64 {
     let sys = integrator();
     let cost = unit_cost(horizon);
     let u = vec![DVector::zeros(1); horizon];
-    let q = systems::open_loop_q(
-        &sys,
-        &DVector::from_element(1, x0),
-        &u,
-        &DMatrix::identity(1, 1),
-        1.0,
-    );
+    let q = open_loop_q(&sys, &DVector::from_element(1, x0), &u, &DMatrix::identity(1, 1), 1.0);
     let policy = Saturating { a: 0.1, b: 100.0 };
     let source = PolicySource { policy: &policy, draws: None, sigma_floor: 1e-6 };
     let terms = source.evaluate(q.x_hat(), q.s_cov()).expect("terms");
@@ -98,11 +91,10 @@ fn line_search_still_takes_a_step_that_lowers_the_cost() {
 
 fn unstable_problem() -> (LinearSystem, QuadCost, Vec<DVector<f64>>, Vec<DVector<f64>>) {
     let horizon = 40;
-    let sys = LinearSystem {
-        a: DMatrix::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.05]),
-        b: DMatrix::from_row_slice(2, 1, &[0.0, 0.1]),
-        c: DVector::zeros(2),
-    };
+    let sys = LinearSystem::new(
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.05]),
+        DMatrix::from_row_slice(2, 1, &[0.0, 0.1]),
+    );
     let cost = QuadCost::new(
         DMatrix::identity(2, 2),
         DMatrix::identity(1, 1) * 0.1,

@@ -2,14 +2,14 @@
 //! linear-Gaussian policy; the pull is relative to the nominal (perturbation coordinates); and
 //! Monte-Carlo terms agree with Laplace for a linear policy and differ for a nonlinear one.
 
-#[path = "common/systems.rs"]
-mod systems;
-
 use cgps_core::rng::{self, StreamPurpose};
 use cgps_core::trajopt::{self, MonteCarloDraws, PolicyTerms, PolicyTermsMode, TrajOptParams};
 use cgps_core::{LinearGaussianPolicy, PolicyLinearization, TrajectoryDistribution};
+use cgps_testkit::costs::QuadCost;
+use cgps_testkit::random::{random_linear_system, random_matrix, random_spd};
+use cgps_testkit::systems::LinearSystem;
+use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
-use systems::{QuadCost, random_linear_system, random_matrix, random_spd};
 
 fn policy(n: usize, m: usize) -> LinearGaussianPolicy {
     let sigma = DMatrix::from_row_slice(m, m, &[0.05, 0.01, 0.01, 0.1]);
@@ -21,7 +21,7 @@ fn policy(n: usize, m: usize) -> LinearGaussianPolicy {
     .expect("valid policy")
 }
 
-fn problem() -> (systems::LinearSystem, QuadCost, TrajectoryDistribution) {
+fn problem() -> (LinearSystem, QuadCost, TrajectoryDistribution) {
     let (n, m, horizon) = (3, 2, 15);
     let sys = random_linear_system(n, m, 31, 0.1);
     let cost = QuadCost::new(
@@ -33,7 +33,7 @@ fn problem() -> (systems::LinearSystem, QuadCost, TrajectoryDistribution) {
     let x0 = DVector::from_vec(vec![1.0, -2.0, 0.5]);
     let u: Vec<_> =
         (0..horizon).map(|t| DVector::from_vec(vec![3.0, -2.0 + 0.1 * t as f64])).collect();
-    let q = systems::open_loop_q(&sys, &x0, &u, &(DMatrix::identity(n, n) * 0.01), 1.0);
+    let q = open_loop_q(&sys, &x0, &u, &(DMatrix::identity(n, n) * 0.01), 1.0);
     (sys, cost, q)
 }
 

@@ -2,15 +2,14 @@
 //! very close to the nominal, the plain Newton step is rejected at every α, and a retry with a
 //! larger μ finds a shorter step that lowers the cost on the real dynamics.
 
-#[path = "common/systems.rs"]
-mod systems;
-
+use cgps_core::Dynamics;
 use cgps_core::error::Result;
 use cgps_core::rng::{self, StreamPurpose};
 use cgps_core::trajopt::{self, TrajOptParams};
-use cgps_core::{Cost, Dynamics};
+use cgps_testkit::costs::QuadCost;
+use cgps_testkit::reference::trajectory_cost;
+use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
-use systems::QuadCost;
 
 /// x' = x + u − c u³: f_u = 1 at u = 0, but the cubic term takes over beyond |u| ≈ 1/√c.
 struct Stiff {
@@ -40,10 +39,6 @@ impl Dynamics for Stiff {
     }
 }
 
-fn nominal_cost(q: &cgps_core::TrajectoryDistribution, cost: &dyn Cost) -> f64 {
-    q.x_hat().iter().zip(q.u_hat()).enumerate().map(|(t, (x, u))| cost.value(t, x, u)).sum()
-}
-
 #[test]
 fn a_rejected_newton_step_is_retried_with_a_larger_mu_and_then_improves_the_cost() {
     let dynamics = Stiff { c: 1e8 };
@@ -54,8 +49,8 @@ fn a_rejected_newton_step_is_retried_with_a_larger_mu_and_then_improves_the_cost
     let x0 = DVector::from_element(1, 1.0);
     let cov0 = DMatrix::identity(1, 1) * 1e-6;
     let u = vec![DVector::zeros(1); 2];
-    let q = systems::open_loop_q(&dynamics, &x0, &u, &cov0, 1.0);
-    let before = nominal_cost(&q, &cost);
+    let q = open_loop_q(&dynamics, &x0, &u, &cov0, 1.0);
+    let before = trajectory_cost(&cost, q.x_hat(), q.u_hat());
 
     let run = |retries: usize| {
         let params = TrajOptParams { line_search_retries: retries, ..TrajOptParams::default() };
@@ -74,7 +69,7 @@ fn a_rejected_newton_step_is_retried_with_a_larger_mu_and_then_improves_the_cost
     assert!(report.mean_pass_mu > 0.0, "the accepted step comes from a retry (μ > 0)");
     assert!(report.line_search_trials > TrajOptParams::default().alphas.len());
     assert!(report.merit_after < report.merit_before);
-    let after = nominal_cost(&retried, &cost);
+    let after = trajectory_cost(&cost, retried.x_hat(), retried.u_hat());
     assert!(after < before, "real cost {after} not below {before}");
     // The accepted control stays where the local model holds.
     assert!(retried.u_hat()[0][0].abs() < 1e-4, "u_0 = {}", retried.u_hat()[0][0]);

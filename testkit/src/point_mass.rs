@@ -1,7 +1,6 @@
 //! A 2-D point mass with quadratic drag that must come to rest at the origin: the analytic
-//! task of the CGPS end-to-end test and of the iteration benchmark. 4 training and 2 held-out
-//! initial positions.
-#![allow(dead_code)]
+//! task of the CGPS tests and of the iteration benchmark. 4 training and 2 held-out initial
+//! positions.
 
 use cgps_core::cgps::CgpsConfig;
 use cgps_core::problem::{Condition, Problem, Split};
@@ -10,8 +9,11 @@ use cgps_core::trajopt;
 use cgps_core::{Cost, CostDerivatives, Dynamics, InitialState, Result, TrajectoryDistribution};
 use nalgebra::{DMatrix, DVector};
 
+/// The time step (s).
 pub const DT: f64 = 0.05;
+/// The drag coefficient c.
 pub const DRAG: f64 = 0.5;
+/// T: the number of time steps.
 pub const HORIZON: usize = 40;
 
 /// p' = p + dt v, v' = v + dt (u − c |v| v): nonlinear through the drag.
@@ -69,12 +71,22 @@ impl Cost for ReachOrigin {
     }
 }
 
+/// The task: [`PointMass`] under [`ReachOrigin`] from 4 training and 2 held-out states.
 pub struct PointMassTask {
+    /// The training conditions: at rest at (±1, ±1).
     pub train: Vec<InitialState>,
+    /// The held-out conditions.
     pub test: Vec<InitialState>,
 }
 
+impl Default for PointMassTask {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl PointMassTask {
+    /// The 6 initial states, each with covariance 0.01 I.
     pub fn new() -> Self {
         let at = |x: f64, y: f64| {
             InitialState::new(
