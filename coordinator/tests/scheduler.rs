@@ -13,11 +13,11 @@ use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
 use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
-use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
 use cgps_proto::client::ClientOptions;
 use cgps_proto::pb;
+use cgps_testkit::trajectories::smooth_q;
 use cgps_worker::{JobError, JobRunner, WorkerSettings, run_worker};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 /// What the test runner answers.
 #[derive(Clone, Copy)]
@@ -72,18 +72,8 @@ impl JobRunner for TestRunner {
 }
 
 fn job(condition: usize) -> TrajectoryJob {
-    let (t, n, m) = (3, 2, 1);
-    let initial =
-        InitialState::new(DVector::zeros(n), DMatrix::identity(n, n) * 0.1).expect("valid");
-    let q = TrajectoryDistribution::new(TrajectoryParts {
-        x_hat: vec![DVector::from_element(n, condition as f64); t],
-        u_hat: vec![DVector::zeros(m); t],
-        big_k: vec![DMatrix::zeros(m, n); t],
-        a_cov: vec![DMatrix::identity(m, m); t],
-        s_cov: vec![DMatrix::identity(n, n) * 0.1; t],
-        initial,
-    })
-    .expect("valid q");
+    let t = 3;
+    let q = smooth_q(t, 2, 1, 0.0);
     TrajectoryJob {
         iteration: 4,
         condition,

@@ -1,21 +1,16 @@
-//! The harness of the cross-crate tests in `tests/tests/`: real `cgps` processes on
-//! 127.0.0.1, clients, a Prometheus text parser and an OTLP trace receiver.
+//! The harness of the cross-crate tests in `tests/tests/`: clients, a Prometheus text parser
+//! and an OTLP trace receiver. The `cgps` processes they talk to are started with the test
+//! kit's `procs` and `services` (`cgps-testkit`, a dev-dependency).
 //!
 //! | module | what it holds |
 //! |---|---|
-//! | [`procs`] | starting, signalling and killing `cgps coordinator` / `cgps worker` processes |
-//! | [`deploy`] | the harness of the deploy entrypoint tests: deploy files' command lines run on loopback |
 //! | [`clients`] | gRPC clients and event streams |
 //! | [`prometheus`] | a strict parser of the Prometheus text format and a `/metrics` scraper |
 //! | [`otlp`] | a small OTLP/gRPC trace collector |
-//! | [`yaml`] | a reader for the YAML subset of the deploy files |
 
 pub mod clients;
-pub mod deploy;
 pub mod otlp;
-pub mod procs;
 pub mod prometheus;
-pub mod yaml;
 
 /// A run config from `configs/test/` (path relative to the workspace root).
 pub fn config(name: &str) -> String {

@@ -7,11 +7,12 @@
 use std::time::Duration;
 
 use cgps_proto::pb;
+use cgps_testkit::procs::free_port;
+use cgps_testkit::services::{Coordinator, Worker};
 use cgps_tests::clients::{
     self, get_run, iterations, policy_bits, states, submit, wait_workers, watch_all,
 };
 use cgps_tests::config;
-use cgps_tests::procs::{Coordinator, Worker, free_port};
 use tokio_stream::StreamExt;
 
 fn checkpointed_iterations(data: &std::path::Path, run: &str) -> u64 {

@@ -11,17 +11,11 @@
 //! whole life of the run, not once.
 
 use std::collections::BTreeSet;
-use std::io::{Read, Write};
-use std::net::TcpStream;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cgps_tests::procs::{cgps_bin, free_port};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
+use cgps_testkit::procs::{Proc, cgps_bin, free_port, http_get, repo};
 
 // ------------------------------------------------------------------------------------------
 // The dashboard's queries
@@ -123,63 +117,17 @@ fn dashboard_metrics() -> BTreeSet<(String, String)> {
 // Live processes
 // ------------------------------------------------------------------------------------------
 
-/// A child process killed on drop, its output in a log file.
-struct Running {
-    name: &'static str,
-    child: Child,
-    log: PathBuf,
-}
-
-impl Running {
-    fn start(name: &'static str, args: &[String], env: &[(&str, &str)], dir: &Path) -> Self {
-        let log = dir.join(format!("{name}.log"));
-        let out = std::fs::File::create(&log).expect("creating a log file");
-        let err = out.try_clone().expect("cloning a file handle");
-        let child = Command::new(cgps_bin())
-            .args(args)
-            .env_clear()
-            .env("PATH", "/usr/bin:/bin")
-            .envs(env.iter().copied())
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(err)
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
-        Self { name, child, log }
-    }
-
-    /// Some(success) once the process has ended.
-    fn finished(&mut self) -> Option<bool> {
-        self.child.try_wait().expect("polling a child").map(|s| s.success())
-    }
-
-    fn log_text(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    fn assert_alive(&mut self) {
-        if self.finished().is_some() {
-            panic!("{} exited early; its log:\n{}", self.name, self.log_text());
-        }
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// `cgps args...` with a clean environment but for `env`, its output in `dir/name.log`.
+fn start(name: &str, args: &[String], env: &[(&str, &str)], dir: &Path) -> Proc {
+    let mut cmd = Command::new(cgps_bin());
+    cmd.args(args).env_clear().env("PATH", "/usr/bin:/bin").envs(env.iter().copied());
+    Proc::spawn(name, &mut cmd, &dir.join(format!("{name}.log")))
 }
 
 /// The sample names of one scrape (HTTP/1.0, so the body is close-delimited).
 fn scrape(port: u16) -> Option<BTreeSet<String>> {
-    let mut stream = TcpStream::connect(("127.0.0.1", port)).ok()?;
-    stream.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
-    write!(stream, "GET /metrics HTTP/1.0\r\nHost: 127.0.0.1:{port}\r\n\r\n").ok()?;
-    let mut response = String::new();
-    stream.read_to_string(&mut response).ok()?;
-    let (head, body) = response.split_once("\r\n\r\n")?;
-    if !head.lines().next().is_some_and(|status| status.contains(" 200")) {
+    let (status, body) = http_get(port, "/metrics").ok()?;
+    if !status.contains(" 200") {
         return None;
     }
     let names = body
@@ -191,7 +139,7 @@ fn scrape(port: u16) -> Option<BTreeSet<String>> {
     Some(names)
 }
 
-fn wait_healthy(process: &mut Running, grpc_port: u16) {
+fn wait_healthy(process: &mut Proc, grpc_port: u16) {
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         process.assert_alive();
@@ -214,14 +162,6 @@ fn wait_healthy(process: &mut Running, grpc_port: u16) {
     }
 }
 
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 #[test]
 fn dashboard_queries_only_metrics_the_binaries_export() {
     let wanted = dashboard_metrics();
@@ -241,15 +181,11 @@ fn dashboard_queries_only_metrics_the_binaries_export() {
         assert!(names.contains(required), "the dashboard has no panel on {required}");
     }
 
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos())
-        .unwrap_or(0);
-    let scratch = Scratch(
-        std::env::temp_dir().join(format!("cgps-dashboard-{}-{nanos}", std::process::id())),
-    );
-    std::fs::create_dir_all(&scratch.0).expect("scratch dir");
-    let data_dir = scratch.0.join("data");
+    let scratch = tempfile::Builder::new()
+        .prefix("cgps-dashboard-")
+        .tempdir()
+        .expect("creating a scratch directory");
+    let data_dir = scratch.path().join("data");
     let token = "dashboard-metrics-test-token";
     let env = [("CGPS_AUTH_TOKEN", token), ("RUST_LOG", "warn")];
     let (c_grpc, c_metrics, w_grpc, w_metrics) =
@@ -257,7 +193,7 @@ fn dashboard_queries_only_metrics_the_binaries_export() {
     let addr = |p: u16| format!("127.0.0.1:{p}");
     let coordinator_url = format!("http://{}", addr(c_grpc));
 
-    let mut coordinator = Running::start(
+    let mut coordinator = start(
         "coordinator",
         &[
             "coordinator".into(),
@@ -269,10 +205,10 @@ fn dashboard_queries_only_metrics_the_binaries_export() {
             data_dir.display().to_string(),
         ],
         &env,
-        &scratch.0,
+        scratch.path(),
     );
     wait_healthy(&mut coordinator, c_grpc);
-    let mut worker = Running::start(
+    let mut worker = start(
         "worker",
         &[
             "worker".into(),
@@ -286,12 +222,12 @@ fn dashboard_queries_only_metrics_the_binaries_export() {
             addr(w_metrics),
         ],
         &env,
-        &scratch.0,
+        scratch.path(),
     );
     wait_healthy(&mut worker, w_grpc);
 
     let run_config = repo().join("deploy/k8s/components/submit-example/run.toml");
-    let mut submit = Running::start(
+    let mut submit = start(
         "submit",
         &[
             "submit".into(),
@@ -301,7 +237,7 @@ fn dashboard_queries_only_metrics_the_binaries_export() {
             "--wait".into(),
         ],
         &env,
-        &scratch.0,
+        scratch.path(),
     );
 
     let mut from_coordinator = BTreeSet::new();

@@ -10,15 +10,16 @@
 //! Static cross-checks ride along: the ports in probes, Services, scrape configs and
 //! annotations must be the ports the processes are told to listen on.
 //!
-//! The deploy files are read with a small reader for the YAML subset they are written in
-//! (block maps and lists, one-line `[..]` lists, quoted and plain scalars, comments); it panics
-//! on anything else, so a file that leaves the subset fails loudly instead of being misread.
+//! The deploy files are read with a YAML parser through accessors that refuse to guess: a
+//! missing key or a node of the wrong kind (a number where a string belongs) fails the test.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use cgps_tests::deploy::*;
-use cgps_tests::yaml::{Yaml, yaml_doc, yaml_docs};
+mod deploy;
+
+use deploy::harness::*;
+use deploy::yaml::{Node, Yaml, yaml_doc, yaml_docs};
 
 // ------------------------------------------------------------------------------------------
 // Compose
@@ -163,7 +164,7 @@ fn compose_ports_agree_with_prometheus_and_healthchecks() {
     assert_eq!(targets, vec![format!("coordinator:{c_metrics}")]);
     let sd = &job("cgps-worker").at("dns_sd_configs").seq()[0];
     assert_eq!(sd.at("names").strings(), vec!["worker".to_string()]);
-    assert_eq!(sd.at("port").str().parse::<u16>().ok(), Some(w_metrics));
+    assert_eq!(sd.at("port").port(), w_metrics);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -278,8 +279,8 @@ impl Manifests {
                 "127.0.0.1".to_string()
             } else if let Some(res) = var.get("valueFrom").and_then(|f| f.get("resourceFieldRef")) {
                 assert_eq!(res.at("resource").str(), "limits.cpu");
-                let limit = container.at("resources.limits.cpu").str();
-                cpu_ceil(limit).to_string()
+                let limit = container.at("resources.limits.cpu").scalar();
+                cpu_ceil(&limit).to_string()
             } else if let Some(key) = var.get("valueFrom").and_then(|f| f.get("secretKeyRef")) {
                 assert_eq!(key.at("name").str(), "cgps-auth");
                 self.secret.get(key.at("key").str()).expect("the secret key").clone()
@@ -340,7 +341,7 @@ fn named_port(container: &Yaml, name: &str) -> u16 {
         .seq()
         .iter()
         .find(|p| p.at("name").str() == name)
-        .and_then(|p| p.at("containerPort").str().parse().ok())
+        .map(|p| p.at("containerPort").port())
         .unwrap_or_else(|| panic!("no container port {name}"))
 }
 
@@ -395,7 +396,7 @@ fn kubernetes_manifests_run_a_job_end_to_end() {
     );
 
     // The checkpoints went where the PersistentVolumeClaim is mounted.
-    let run_dir = lo.scratch.path("data/runs").join(flag(&s_argv, "--run-id"));
+    let run_dir = lo.path("data/runs").join(flag(&s_argv, "--run-id"));
     assert!(
         run_dir.is_dir(),
         "no checkpoint directory {} under the data volume",
@@ -418,11 +419,7 @@ fn kubernetes_ports_agree_with_probes_services_and_annotations() {
         let metrics = port_of(flag(&argv, "--metrics-listen"));
         assert_eq!(named_port(container, "grpc"), grpc, "{name}: grpc containerPort");
         assert_eq!(named_port(container, "metrics"), metrics, "{name}: metrics containerPort");
-        assert_eq!(
-            container.at("readinessProbe.grpc.port").str().parse::<u16>().ok(),
-            Some(grpc),
-            "{name}"
-        );
+        assert_eq!(container.at("readinessProbe.grpc.port").port(), grpc, "{name}");
         assert_eq!(
             port_of(&probe_command(container, "livenessProbe")[2]),
             grpc,
@@ -445,7 +442,7 @@ fn kubernetes_ports_agree_with_probes_services_and_annotations() {
         .seq()
         .iter()
         .find(|p| p.at("name").str() == "grpc")
-        .and_then(|p| p.at("port").str().parse::<u16>().ok())
+        .map(|p| p.at("port").port())
         .expect("the Service's grpc port");
     let url = format!("http://{}:{service_port}", service.at("metadata.name").str());
     let worker = only_container(m.find("Deployment", "cgps-worker"));
@@ -465,49 +462,30 @@ fn kubernetes_ports_agree_with_probes_services_and_annotations() {
 }
 
 // ------------------------------------------------------------------------------------------
-// The reader itself
+// The helpers themselves
 // ------------------------------------------------------------------------------------------
 
 #[test]
-fn yaml_subset_reader_reads_what_it_claims() {
-    let text = "\
-# comment
-a: 1
-b: \"two # not a comment\"  # a comment
-c:
-  - x
-  - k: v
-    l: [p, \"q r\", 's']
-  -
-    - nested
-d:
-- compact
-e: {}
-f:
----
-g: 'it''s'
-";
-    let docs = yaml_docs(text);
-    assert_eq!(docs.len(), 2);
-    let d = &docs[0];
-    assert_eq!(d.at("a").str(), "1");
-    assert_eq!(d.at("b").str(), "two # not a comment");
-    let c = d.at("c").seq();
-    assert_eq!(c[0].str(), "x");
-    assert_eq!(c[1].at("k").str(), "v");
-    assert_eq!(c[1].at("l").strings(), vec!["p", "q r", "s"]);
-    assert_eq!(c[2].seq()[0].str(), "nested");
-    assert_eq!(d.at("d").strings(), vec!["compact"]);
-    assert_eq!(d.at("e"), &Yaml::Map(Vec::new()));
-    assert_eq!(d.at("f").str(), "");
-    assert_eq!(docs[1].at("g").str(), "it's");
+fn compose_interpolation_and_cpu_quantities_read_as_their_tools_do() {
     assert_eq!(cpu_ceil("500m"), 1);
     assert_eq!(cpu_ceil("2"), 2);
     assert_eq!(interpolate("${A:-x}/${B:?need B}", &BTreeMap::from([("B", "y")])), "x/y");
 }
 
 #[test]
-#[should_panic(expected = "outside the deploy files' subset")]
-fn yaml_subset_reader_refuses_block_scalars() {
-    yaml_docs("a: |\n  text\n");
+fn yaml_reads_refuse_what_they_were_not_asked_for() {
+    let d = yaml_doc("a: \"1\"\nport: 9100\nlist: [x, 'y z']\n");
+    assert_eq!(d.at("a").str(), "1");
+    assert_eq!(d.at("port").port(), 9100);
+    assert_eq!(d.at("list").strings(), vec!["x", "y z"]);
+    assert_eq!(yaml_docs("a: 1\n---\nb: 2\n").len(), 2);
+    fn refused<T>(read: impl FnOnce() -> T + std::panic::UnwindSafe) -> bool {
+        std::panic::catch_unwind(read).is_err()
+    }
+    assert!(refused(|| yaml_doc("a: 1\na: 2\n")), "a duplicate key");
+    assert!(refused(|| yaml_doc("a: 1\n---\nb: 2\n")), "two documents for one");
+    assert!(refused(|| yaml_doc("port: 9100\n").at("port").str().len()), "a number");
+    assert!(refused(|| yaml_doc("port: \"9100\"\n").at("port").port()), "a string port");
+    assert!(refused(|| yaml_doc("a: [x]\n").at("a.b").clone()), "a missing key");
+    assert!(refused(|| yaml_doc("a: {b: c}\n").at("a").strings()), "a map as a list");
 }

@@ -5,10 +5,11 @@
 use std::time::Duration;
 
 use cgps_proto::pb;
+use cgps_testkit::procs::free_port;
+use cgps_testkit::services::{Coordinator, Worker, run_cli};
 use cgps_tests::clients::{
     self, get_run, iterations, policy_bits, states, submit, wait_workers, watch_all,
 };
-use cgps_tests::procs::{Coordinator, Worker, free_port, run_cli};
 use cgps_tests::{config, prometheus};
 
 #[tokio::test(flavor = "multi_thread")]

@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use cgps_tests::procs::{cgps_bin, run_cli};
+use cgps_testkit::procs::cgps_bin;
+use cgps_testkit::services::run_cli;
 
 fn configs() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test")

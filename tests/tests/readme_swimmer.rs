@@ -6,7 +6,8 @@
 use std::path::Path;
 use std::process::Command;
 
-use cgps_tests::procs::{cgps_bin, run_cli};
+use cgps_testkit::procs::cgps_bin;
+use cgps_testkit::services::run_cli;
 
 #[test]
 fn the_readme_swimmer_trains_a_policy_that_swims_on_every_condition() {

@@ -6,9 +6,10 @@ use std::time::Duration;
 use cgps_proto::client::{self, ClientOptions};
 use cgps_proto::pb;
 use cgps_proto::serving;
+use cgps_testkit::procs::free_port;
+use cgps_testkit::services::{Coordinator, Worker};
 use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
 use cgps_tests::config;
-use cgps_tests::procs::{Coordinator, Worker, free_port};
 use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
 
 #[tokio::test(flavor = "multi_thread")]

@@ -6,10 +6,11 @@
 use std::collections::HashMap;
 use std::time::Duration;
 
+use cgps_testkit::procs::free_port;
+use cgps_testkit::services::{Coordinator, Worker};
 use cgps_tests::clients::{self, submit, wait_workers, watch_all};
 use cgps_tests::config;
 use cgps_tests::otlp::OtlpReceiver;
-use cgps_tests::procs::{Coordinator, Worker, free_port};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn worker_job_spans_are_children_of_the_coordinators_dispatch_spans() {

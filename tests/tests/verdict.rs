@@ -8,9 +8,10 @@ use std::time::Duration;
 
 use cgps_core::verdict::Verdict;
 use cgps_proto::pb;
+use cgps_testkit::procs::{cgps_bin, free_port};
+use cgps_testkit::services::{Coordinator, Worker};
 use cgps_tests::clients::{self, get_run, iterations, submit, wait_workers, watch_all};
 use cgps_tests::config;
-use cgps_tests::procs::{Coordinator, Worker, cgps_bin, free_port};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_finished_run_carries_its_verdict_in_events_get_run_and_exit_status() {

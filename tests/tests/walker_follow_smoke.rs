@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use cgps_tests::procs::{numbers, train_records as train};
+use cgps_testkit::services::{numbers, train_records as train};
 
 fn config() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test/walker-follow-smoke.toml")

@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use cgps_tests::procs::cgps_bin;
+use cgps_testkit::procs::cgps_bin;
 
 #[test]
 fn the_readme_walker_shortened_does_not_fall_on_any_condition() {

@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use cgps_core::policy::GaussianMlpPolicy;
-use cgps_tests::procs::{numbers, train_records};
+use cgps_testkit::services::{numbers, train_records};
 
 fn config() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test/walker-stance-smoke.toml")

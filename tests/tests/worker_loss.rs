@@ -6,8 +6,9 @@
 use std::time::{Duration, Instant};
 
 use cgps_proto::pb;
+use cgps_testkit::procs::free_port;
+use cgps_testkit::services::{Coordinator, Worker};
 use cgps_tests::clients::{self, get_run, policy_bits, submit, wait_workers, watch_all};
-use cgps_tests::procs::{Coordinator, Worker, free_port};
 use cgps_tests::{config, prometheus};
 
 #[tokio::test(flavor = "multi_thread")]

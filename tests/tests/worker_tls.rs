@@ -10,9 +10,10 @@ use std::time::Duration;
 use cgps_proto::client::{self, ClientOptions};
 use cgps_proto::pb;
 use cgps_proto::serving;
+use cgps_testkit::procs::{Proc, free_port};
+use cgps_testkit::services::{Coordinator, cgps};
 use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
 use cgps_tests::config;
-use cgps_tests::procs::{Coordinator, Proc, free_port};
 use cgps_tests::prometheus;
 use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
 
@@ -57,7 +58,8 @@ fn tls_worker(dir: &Path, coordinator_url: &str, cert: &Path, key: &Path) -> (Pr
         "--tls-key".into(),
         key.display().to_string(),
     ];
-    let proc = Proc::start(&args, &[], &dir.join(format!("worker-tls-{port}.log")));
+    let log = dir.join(format!("worker-tls-{port}.log"));
+    let proc = Proc::spawn("TLS worker", &mut cgps(&args, &[]), &log);
     proc.wait_log("worker listening", Duration::from_secs(20));
     (proc, port)
 }

@@ -1,64 +1,24 @@
-//! The harness of `tests/deploy_entrypoint.rs`: paths, the Dockerfile reader, the rewrite of
-//! container addresses and paths to loopback ports and scratch directories, and the processes
-//! started from the deploy files' command lines.
+//! The harness of `deploy_entrypoint.rs`: the deploy files, the Dockerfile reader, the rewrite
+//! of container addresses and paths to loopback ports and scratch directories, and the
+//! processes started from the deploy files' command lines.
 
 use std::collections::BTreeMap;
-use std::io::{Read, Write};
-use std::net::TcpStream;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::path::PathBuf;
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-use crate::procs::cgps_bin;
-use crate::yaml::{Yaml, parse_inline, unquote};
+pub use cgps_testkit::procs::Proc;
+use cgps_testkit::procs::{cgps_bin, free_port, http_get, repo, run_with_limit};
 
 // ------------------------------------------------------------------------------------------
-// Paths and the binary
+// Files
 // ------------------------------------------------------------------------------------------
-
-/// The repository root (this crate lives in `tests/`).
-pub fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
 
 /// A file under `deploy/`, read whole.
 pub fn deploy_file(rel: &str) -> String {
     let path = repo().join("deploy").join(rel);
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
 }
-
-/// A scratch directory removed on drop (std only: this crate has no tempfile).
-pub struct Scratch(pub PathBuf);
-
-impl Scratch {
-    /// A new empty directory named after `tag`.
-    pub fn new(tag: &str) -> Self {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos())
-            .unwrap_or(0);
-        let dir =
-            std::env::temp_dir().join(format!("cgps-deploy-{tag}-{}-{nanos}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("creating a scratch directory");
-        Self(dir)
-    }
-
-    /// A path inside the directory.
-    pub fn path(&self, rel: &str) -> PathBuf {
-        self.0.join(rel)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-/// A free port on 127.0.0.1 (see [`crate::procs::free_port`]). The deploy files name fixed
-/// ports, and a process started from them cannot report back a port it chose itself, so each
-/// fixed port is replaced by one picked here.
-pub use crate::procs::free_port;
 
 // ------------------------------------------------------------------------------------------
 // Dockerfile
@@ -88,10 +48,8 @@ pub fn dockerfile_instructions(text: &str) -> Vec<(String, String)> {
 
 /// The JSON list of strings of an exec-form instruction: `["cgps", "health", "..."]`.
 pub fn json_strings(text: &str) -> Vec<String> {
-    match parse_inline(text.trim()) {
-        Yaml::Seq(items) => items.iter().map(|s| s.str().to_string()).collect(),
-        other => panic!("expected an exec-form JSON list, found {other:?}"),
-    }
+    serde_json::from_str(text.trim())
+        .unwrap_or_else(|e| panic!("expected an exec-form JSON list of strings in {text:?}: {e}"))
 }
 
 /// The instruction's argument, the last one wins as in Docker.
@@ -111,10 +69,24 @@ pub fn dockerfile_env(instructions: &[(String, String)]) -> BTreeMap<String, Str
     for (_, rest) in instructions[last_from..].iter().filter(|(w, _)| w == "ENV") {
         for pair in rest.split_whitespace() {
             let (k, v) = pair.split_once('=').unwrap_or_else(|| panic!("ENV without `=`: {pair}"));
-            env.insert(k.to_string(), unquote(v));
+            env.insert(k.to_string(), env_word(v));
         }
     }
     env
+}
+
+/// An `ENV` value: bare, or in one pair of double quotes. Anything that needs the shell's
+/// quoting rules (single quotes, escapes, spaces) is refused rather than guessed at.
+fn env_word(v: &str) -> String {
+    let inner = match v.strip_prefix('"') {
+        Some(rest) => rest.strip_suffix('"').unwrap_or_else(|| panic!("unclosed quote: {v}")),
+        None => v,
+    };
+    assert!(
+        !inner.contains(['"', '\'', '\\', '$']),
+        "ENV value outside what this reader handles: {v}"
+    );
+    inner.to_string()
 }
 
 // ------------------------------------------------------------------------------------------
@@ -135,7 +107,7 @@ pub struct Loopback {
     /// Nothing listens here: the OTLP endpoint goes nowhere, as when Jaeger is down.
     pub otlp: u16,
     /// Where the container paths (data volume, config, token file) are mapped.
-    pub scratch: Scratch,
+    pub scratch: tempfile::TempDir,
     /// The run config the stack's `cgps submit` sends.
     pub run_config: PathBuf,
 }
@@ -149,9 +121,17 @@ impl Loopback {
             worker_grpc: free_port(),
             worker_metrics: free_port(),
             otlp: free_port(),
-            scratch: Scratch::new(tag),
+            scratch: tempfile::Builder::new()
+                .prefix(&format!("cgps-deploy-{tag}-"))
+                .tempdir()
+                .expect("creating a scratch directory"),
             run_config: repo().join("deploy/k8s/components/submit-example/run.toml"),
         }
+    }
+
+    /// A path inside the scratch directory.
+    pub fn path(&self, rel: &str) -> PathBuf {
+        self.scratch.path().join(rel)
     }
 
     /// The (from, to) pairs, most specific first.
@@ -170,8 +150,8 @@ impl Loopback {
             ("jaeger:4317".into(), format!("127.0.0.1:{}", self.otlp)),
             ("/etc/cgps/run/run.toml".into(), self.run_config.display().to_string()),
             ("/etc/cgps/run.toml".into(), self.run_config.display().to_string()),
-            ("/etc/cgps/auth".into(), self.scratch.path("auth").display().to_string()),
-            ("/var/lib/cgps".into(), self.scratch.path("data").display().to_string()),
+            ("/etc/cgps/auth".into(), self.path("auth").display().to_string()),
+            ("/var/lib/cgps".into(), self.path("data").display().to_string()),
         ]
     }
 
@@ -202,7 +182,7 @@ impl Loopback {
 
     /// Writes `token` where the stack's token file is mapped.
     pub fn write_token(&self, token: &str) {
-        let dir = self.scratch.path("auth");
+        let dir = self.path("auth");
         std::fs::create_dir_all(&dir).expect("auth dir");
         std::fs::write(dir.join("token"), token).expect("writing the token file");
     }
@@ -211,37 +191,6 @@ impl Loopback {
 // ------------------------------------------------------------------------------------------
 // Processes
 // ------------------------------------------------------------------------------------------
-
-/// A long-running `cgps` process, killed on drop; its output goes to a log file.
-pub struct Running {
-    /// The name in failure messages.
-    pub name: String,
-    /// The process.
-    pub child: Child,
-    /// Its combined stdout and stderr.
-    pub log: PathBuf,
-}
-
-impl Running {
-    /// The log so far.
-    pub fn log_text(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    /// Panics, with the log, if the process has exited.
-    pub fn assert_alive(&mut self) {
-        if let Ok(Some(status)) = self.child.try_wait() {
-            panic!("{} exited with {status}; its log:\n{}", self.name, self.log_text());
-        }
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 /// A command with a clean environment: the deploy file's variables, and a PATH that finds
 /// `cgps` first (the image has it on PATH, so `sh -c "cgps ..."` must work the same way).
@@ -256,53 +205,18 @@ pub fn command(argv: &[String], env: &BTreeMap<String, String>) -> Command {
     cmd
 }
 
-/// Starts `argv` with `env`, rewritten for `lo`, logging to a file in its scratch directory.
-pub fn spawn(
-    name: &str,
-    argv: &[String],
-    env: &BTreeMap<String, String>,
-    lo: &Loopback,
-) -> Running {
-    let log = lo.scratch.path(&format!("{name}.log"));
-    let file = std::fs::File::create(&log).expect("creating a log file");
-    let err = file.try_clone().expect("cloning the log file handle");
-    let child = command(argv, env)
-        .stdin(Stdio::null())
-        .stdout(file)
-        .stderr(err)
-        .spawn()
-        .unwrap_or_else(|e| panic!("starting {name} ({argv:?}): {e}"));
-    Running { name: name.into(), child, log }
+/// Starts `argv` with `env`, logging to a file in `lo`'s scratch directory.
+pub fn spawn(name: &str, argv: &[String], env: &BTreeMap<String, String>, lo: &Loopback) -> Proc {
+    Proc::spawn(name, &mut command(argv, env), &lo.path(&format!("{name}.log")))
 }
 
 /// Runs a command to the end, killing it after `limit`.
 pub fn run(argv: &[String], env: &BTreeMap<String, String>, limit: Duration) -> Output {
-    let mut child = command(argv, env)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("starting {argv:?}: {e}"));
-    let start = Instant::now();
-    loop {
-        match child.try_wait().expect("waiting for a child") {
-            Some(_) => return child.wait_with_output().expect("collecting output"),
-            None if start.elapsed() > limit => {
-                let _ = child.kill();
-                let out = child.wait_with_output().expect("collecting output");
-                panic!(
-                    "{argv:?} ran longer than {limit:?}\nstdout:\n{}\nstderr:\n{}",
-                    String::from_utf8_lossy(&out.stdout),
-                    String::from_utf8_lossy(&out.stderr)
-                );
-            }
-            None => std::thread::sleep(Duration::from_millis(50)),
-        }
-    }
+    run_with_limit(&mut command(argv, env), limit)
 }
 
 /// Repeats the deploy file's own health check until it passes, as Docker and the kubelet do.
-pub fn wait_healthy(process: &mut Running, health: &[String], env: &BTreeMap<String, String>) {
+pub fn wait_healthy(process: &mut Proc, health: &[String], env: &BTreeMap<String, String>) {
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         process.assert_alive();
@@ -325,7 +239,7 @@ pub fn wait_healthy(process: &mut Running, health: &[String], env: &BTreeMap<Str
 pub fn submit_and_wait(
     argv: &[String],
     env: &BTreeMap<String, String>,
-    stack: &mut [&mut Running],
+    stack: &mut [&mut Proc],
 ) -> String {
     assert!(argv.iter().any(|a| a == "--wait"), "the submit command should wait: {argv:?}");
     let out = run(argv, env, Duration::from_secs(600));
@@ -346,21 +260,9 @@ pub fn submit_and_wait(
     stdout
 }
 
-/// GET over plain HTTP/1.0 (so the body is close-delimited), returning (status line, body).
-pub fn http_get(port: u16, path: &str) -> (String, String) {
-    let mut stream = TcpStream::connect(("127.0.0.1", port)).expect("connecting for a scrape");
-    stream.set_read_timeout(Some(Duration::from_secs(10))).expect("read timeout");
-    write!(stream, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1:{port}\r\n\r\n")
-        .expect("sending a request");
-    let mut response = String::new();
-    stream.read_to_string(&mut response).expect("reading a response");
-    let (head, body) = response.split_once("\r\n\r\n").unwrap_or((&response, ""));
-    (head.lines().next().unwrap_or("").to_string(), body.to_string())
-}
-
 /// Asserts that `/metrics` on `port` answers with Prometheus text naming cgps metrics.
 pub fn assert_metrics_served(port: u16, what: &str) {
-    let (status, body) = http_get(port, "/metrics");
+    let (status, body) = http_get(port, "/metrics").expect("scraping /metrics");
     assert!(status.contains(" 200"), "{what} /metrics answered {status:?}");
     assert!(
         body.lines().any(|l| l.starts_with("cgps_")),
