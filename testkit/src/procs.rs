@@ -84,7 +84,7 @@ pub struct Proc {
 }
 
 impl Proc {
-    /// Starts `cmd` with no stdin, its output appended to a new file at `log`.
+    /// Starts `cmd` with no stdin, its stdout and stderr written to a new file at `log`.
     pub fn spawn(name: &str, cmd: &mut Command, log: &Path) -> Self {
         let out = std::fs::File::create(log).expect("creating a log file");
         let err = out.try_clone().expect("cloning the log file handle");
