@@ -17,7 +17,7 @@ use super::rollout::policy_cost;
 use super::tube;
 use crate::duals::{Duals, LambdaStats};
 use crate::error::{CoreError, Result};
-use crate::fit::{self, FitData, FitGroup, FitReport, StepWeights};
+use crate::fit::{self, FitData, FitGroup, FitReport};
 use crate::kl;
 use crate::policy::GaussianMlpPolicy;
 use crate::problem::{Problem, Split};
@@ -299,20 +299,9 @@ impl Cgps {
         let start = Instant::now();
         let mut pending =
             self.take_pending(Phase::ResultsApplied, "update_policy", "apply_results()")?;
-        // With equal step weights the mean is fitted to the reweighted set and Σπ is then set
-        // from the paper's weights, which is what the KL of Eq. 1 measures.
-        let mut sigma_data = None;
         let data = match self.config.algorithm {
             Algorithm::Cgps | Algorithm::NoConstraint => {
-                let paper = self.trajectory_training_set(&pending.results)?;
-                match self.config.fit.step_weights {
-                    StepWeights::Paper => paper,
-                    StepWeights::Equal => {
-                        let equal = paper.with_equal_step_weights()?;
-                        sigma_data = Some(paper);
-                        equal
-                    }
-                }
+                self.trajectory_training_set(&pending.results)?
             }
             Algorithm::CostWeightedRegression => {
                 let rollouts: Vec<_> = pending.results.iter().map(|r| r.rollouts.clone()).collect();
@@ -333,10 +322,6 @@ impl Cgps {
             }
         };
         let report = fit::fit_policy(&mut self.policy, &data, &self.config.fit)?;
-        if let Some(paper) = &sigma_data {
-            let sigma = fit::closed_form_sigma(paper, self.policy.min_std());
-            self.policy.set_sigma_diag(sigma)?;
-        }
         if self.config.algorithm == Algorithm::CostWeightedRegression {
             let sigma = baselines::cwr_sigma(&self.policy, &data);
             self.policy.set_sigma_diag(sigma)?;

@@ -141,19 +141,6 @@ impl FitData {
         }
     }
 
-    /// The same samples and targets with every group's weight set to λ_g = 1 and
-    /// A_g⁻¹ / (tr A_g⁻¹ / m), so that each group counts the same in the mean fit while keeping
-    /// the shape of its A_g⁻¹ ([`StepWeights::Equal`](super::StepWeights::Equal)).
-    pub fn with_equal_step_weights(&self) -> Result<Self> {
-        let m = self.action_dim() as f64;
-        let groups = self
-            .groups
-            .iter()
-            .map(|g| FitGroup { lambda: 1.0, a_inv: &g.a_inv * (m / g.a_inv.trace()) })
-            .collect();
-        Self::new(self.states.clone(), self.targets.clone(), self.group_of_sample.clone(), groups)
-    }
-
     /// n_g, the number of samples of every group.
     pub(crate) fn group_counts(&self) -> Vec<usize> {
         let mut counts = vec![0; self.groups.len()];

@@ -24,7 +24,7 @@ use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
 
 pub use data::{FitData, FitGroup};
-pub use params::{FitParams, FitReport, StepWeights};
+pub use params::{FitParams, FitReport};
 pub use sigma::closed_form_sigma;
 
 use crate::error::{CoreError, Result};

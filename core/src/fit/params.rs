@@ -4,21 +4,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{CoreError, Result};
 
-/// How the trajectory training set weighs its (condition, t) groups.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum StepWeights {
-    /// Sec. 3.2 as written: group g weighs λ_t A_t⁻¹. The default.
-    #[default]
-    Paper,
-    /// Every group weighs A_t⁻¹ / (tr A_t⁻¹ / m): A_t's shape is kept, but every time step
-    /// counts the same in the mean fit (λ_t and A_t's overall size no longer tilt it). On the
-    /// walker, λ_t and A_t⁻¹ put a third to four fifths of the weight on 15 of 300 steps and
-    /// the policy missed q's actions everywhere else. Σπ is still the closed form of the paper's
-    /// weights ([`FitData::with_equal_step_weights`](super::FitData::with_equal_step_weights)).
-    Equal,
-}
-
 /// Options of [`fit_policy`](super::fit_policy).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -44,9 +29,6 @@ pub struct FitParams {
     pub refit_normalization: bool,
     /// The seed of the fresh θ when `warm_start` is false. Default 0.
     pub cold_start_seed: u64,
-    /// The weights of CGPS's trajectory training set (the baselines' sets ignore it).
-    /// Default [`StepWeights::Paper`].
-    pub step_weights: StepWeights,
 }
 
 impl Default for FitParams {
@@ -59,7 +41,6 @@ impl Default for FitParams {
             warm_start: true,
             refit_normalization: true,
             cold_start_seed: 0,
-            step_weights: StepWeights::Paper,
         }
     }
 }

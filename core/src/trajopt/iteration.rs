@@ -87,7 +87,7 @@ pub fn optimize_iteration(
     let clock = Instant::now();
     let noise = DMatrix::identity(n, n) * params.noise_variance;
     let lin = linearize(dynamics, q.x_hat(), q.u_hat(), &params.fd, &noise)?;
-    let quad = expand_with_feedback_cost(cost, q.x_hat(), q.u_hat(), params)?;
+    let quad = expand_cost(cost, q.x_hat(), q.u_hat())?;
     let draws = match params.policy_terms {
         PolicyTermsMode::MonteCarlo { samples } if policy.is_some() => {
             Some(MonteCarloDraws::new(n, horizon, samples, rng))
@@ -139,7 +139,7 @@ pub fn optimize_iteration(
     let moved = step.alpha > 0.0;
     let (lin, quad, terms) = if moved {
         let lin = linearize(dynamics, &step.x, &step.u, &params.fd, &noise)?;
-        let quad = expand_with_feedback_cost(cost, &step.x, &step.u, params)?;
+        let quad = expand_cost(cost, &step.x, &step.u)?;
         let terms = source.as_ref().map(|s| s.evaluate(&step.x, q.s_cov())).transpose()?;
         (lin, quad, terms)
     } else {
@@ -217,7 +217,7 @@ pub fn max_entropy_distribution(
     }
     let noise = DMatrix::identity(n, n) * params.noise_variance;
     let lin = linearize(dynamics, x, u, &params.fd, &noise)?;
-    let quad = expand_with_feedback_cost(cost, x, u, params)?;
+    let quad = expand_cost(cost, x, u)?;
     let input = CovarianceInput {
         lin: &lin,
         quad: &quad,
@@ -268,34 +268,6 @@ fn regularized_mean_pass(
             }
         }
     }
-}
-
-/// The cost's expansion at (x, u) with the feedback cost's ρI added to every ℓ_uu (see
-/// [`TrajOptParams::feedback_cost`]). With ρ = 0 the expansion is returned untouched, so the
-/// default is the plain expansion bit for bit.
-fn expand_with_feedback_cost(
-    cost: &dyn Cost,
-    x: &[DVector<f64>],
-    u: &[DVector<f64>],
-    params: &TrajOptParams,
-) -> Result<crate::quadratic_cost::QuadraticCost> {
-    let quad = expand_cost(cost, x, u)?;
-    let rho = params.feedback_cost;
-    if rho == 0.0 {
-        return Ok(quad);
-    }
-    let terms = quad
-        .terms()
-        .iter()
-        .map(|d| {
-            let mut d = d.clone();
-            for i in 0..d.l_uu.nrows() {
-                d.l_uu[(i, i)] += rho;
-            }
-            d
-        })
-        .collect();
-    crate::quadratic_cost::QuadraticCost::new(terms)
 }
 
 /// The mean of the diagonal of ℓ_uu over every time step: the scale of the retry μ.

@@ -61,15 +61,6 @@ pub struct TrajOptParams {
     /// The eigenvalues of Σπ are floored at this value (action units²), so that Eq. 8 stays
     /// nonsingular for λ > 1. Default 1e-6.
     pub sigma_floor: f64,
-    /// ρ of a cost ½ρ‖u_t − û_t‖² on the action's deviation from the current nominal, in the
-    /// Lagrangian's units (after the cost scale) per action unit². Expanded at the nominal it
-    /// adds ρI to every ℓ_uu and nothing to ℓ or ℓ_u, so the mean is unchanged where it is
-    /// optimal, while the feedback of Eq. 4 and 7 and the covariance of Eq. 8 see
-    /// Q_uu + ρI: at λ = 0, A_t = (Q_uu + ρI)⁻¹ ≤ ρ⁻¹I, and K_t shrinks where torque was cheap.
-    /// It keeps q's feedback and noise within what a policy with bounded gains can follow
-    /// (the walker's w_u = 1e-4 otherwise gives gains of thousands of N·m per state unit).
-    /// The line search's merit is the task cost alone. Default 0 (off, the paper's q).
-    pub feedback_cost: f64,
 }
 
 impl Default for TrajOptParams {
@@ -88,7 +79,6 @@ impl Default for TrajOptParams {
             outer_iterations: 2,
             outer_tolerance: 1e-8,
             sigma_floor: 1e-6,
-            feedback_cost: 0.0,
         }
     }
 }
@@ -141,12 +131,6 @@ impl TrajOptParams {
         }
         if !(self.sigma_floor.is_finite() && self.sigma_floor > 0.0) {
             return bad("sigma_floor", format!("must be finite and > 0, got {}", self.sigma_floor));
-        }
-        if !non_negative(self.feedback_cost) {
-            return bad(
-                "feedback_cost",
-                format!("must be finite and >= 0, got {}", self.feedback_cost),
-            );
         }
         self.fd.validate()
     }
