@@ -157,8 +157,8 @@ fn run() {
 
     // Exactly 5 K/A iterations per step: the tolerance 0 never stops the inner loop early.
     let params = TrajOptParams {
-        inner_iterations: 5,
-        inner_tolerance: 0.0,
+        k_a_iterations: 5,
+        k_a_tolerance: 0.0,
         outer_iterations: 2,
         outer_tolerance: 0.0,
         ..TrajOptParams::default()
@@ -183,7 +183,7 @@ fn run() {
     // One covariance pass: S_t forward with the starting K_t, A_t, then the backward sweep
     // with `inner` K/A iterations per step (the starting gains are restored before each run).
     let mut pass_with = |inner: usize, with_forward: bool| {
-        let params = TrajOptParams { inner_iterations: inner, ..params.clone() };
+        let params = TrajOptParams { k_a_iterations: inner, ..params.clone() };
         time(21, || {
             reset(&mut big_k, &big_k0);
             reset(&mut a_work, &a_cov);

@@ -41,6 +41,18 @@ pub fn finite(what: impl Fn() -> String, values: &[f64]) -> Result<()> {
     if all_finite(values) { Ok(()) } else { Err(CoreError::NonFinite { what: what() }) }
 }
 
+/// Checks that a value such as a dual variable λ is finite and ≥ 0.
+pub fn non_negative(name: impl Fn() -> String, value: f64) -> Result<()> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::InvalidParameter {
+            name: name(),
+            reason: format!("must be finite and >= 0, got {value}"),
+        })
+    }
+}
+
 /// Whether every value is finite (neither NaN nor ±∞).
 ///
 /// Without early exit and over independent lanes, so that it vectorizes: the inputs are

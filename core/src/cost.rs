@@ -92,6 +92,12 @@ impl<C: Cost + ?Sized> Cost for std::sync::Arc<C> {
     }
 }
 
+/// Σ_t ℓ_t(x_t, u_t) of a trajectory: the cost of the states x_0..x_{T−1} and actions
+/// u_0..u_{T−1} (T = the shorter of the two), summed in time order.
+pub fn trajectory_cost(cost: &dyn Cost, states: &[DVector<f64>], actions: &[DVector<f64>]) -> f64 {
+    states.iter().zip(actions).enumerate().map(|(t, (x, u))| cost.value(t, x, u)).sum()
+}
+
 /// A cost multiplied by a constant scale: the cost schedule of Section 4 raises this scale
 /// over the first iterations.
 #[derive(Debug, Clone)]

@@ -6,12 +6,13 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::cost::Cost;
+use crate::cost::{Cost, trajectory_cost};
 use crate::dynamics::Dynamics;
 use crate::error::{CoreError, Result};
 use crate::linearize::{self, FdParams};
 use crate::sampling::rollout;
 use crate::trajopt::backward::{self, MeanPass, MeanPassWorkspace};
+use crate::trajopt::params::check_damping_growth;
 use crate::{check, linearize::check_trajectory};
 
 /// iLQG settings.
@@ -20,18 +21,18 @@ use crate::{check, linearize::check_trajectory};
 pub struct IlqgParams {
     /// The most backward/forward iterations. Default 200.
     pub max_iterations: usize,
-    /// The Levenberg–Marquardt regularization μ (added to the diagonal of Q_uu, in cost units
+    /// The Levenberg–Marquardt regularization ν (added to the diagonal of Q_uu, in cost units
     /// per action unit²) at the first iteration. Default 1e-6.
-    pub mu_init: f64,
-    /// The smallest μ: after a successful step μ shrinks by `mu_factor` but not below this.
+    pub damping_init: f64,
+    /// The smallest ν: after a successful step ν shrinks by `damping_factor` but not below this.
     /// Default 1e-9.
-    pub mu_min: f64,
-    /// The largest μ: if Q_uu + μI is still indefinite at μ_max, the solver fails with
+    pub damping_min: f64,
+    /// The largest ν: if Q_uu + νI is still indefinite at ν_max, the solver fails with
     /// [`CoreError::IndefiniteQuu`] naming the time step; if a line search still fails there,
     /// the solver stops unconverged. Default 1e10.
-    pub mu_max: f64,
-    /// μ grows (after a failure) and shrinks (after a success) by this factor (> 1). Default 10.
-    pub mu_factor: f64,
+    pub damping_max: f64,
+    /// ν grows (after a failure) and shrinks (after a success) by this factor (> 1). Default 10.
+    pub damping_factor: f64,
     /// The step sizes α tried by the backtracking line search, in order, each in (0, 1].
     /// Default 1, 1/2, …, 1/1024.
     pub alphas: Vec<f64>,
@@ -46,10 +47,10 @@ impl Default for IlqgParams {
     fn default() -> Self {
         Self {
             max_iterations: 200,
-            mu_init: 1e-6,
-            mu_min: 1e-9,
-            mu_max: 1e10,
-            mu_factor: 10.0,
+            damping_init: 1e-6,
+            damping_min: 1e-9,
+            damping_max: 1e10,
+            damping_factor: 10.0,
             alphas: (0..=10).map(|i| 0.5f64.powi(i)).collect(),
             tolerance: 1e-7,
             fd: FdParams::default(),
@@ -66,18 +67,19 @@ impl IlqgParams {
         if self.max_iterations == 0 {
             return bad("max_iterations", "must be at least 1".into());
         }
-        if !(self.mu_min.is_finite() && self.mu_min >= 0.0) {
-            return bad("mu_min", format!("must be finite and >= 0, got {}", self.mu_min));
+        if !(self.damping_min.is_finite() && self.damping_min >= 0.0) {
+            return bad(
+                "damping_min",
+                format!("must be finite and >= 0, got {}", self.damping_min),
+            );
         }
-        if !(self.mu_init.is_finite() && self.mu_init >= self.mu_min) {
-            return bad("mu_init", format!("must be finite and >= mu_min, got {}", self.mu_init));
+        if !(self.damping_init.is_finite() && self.damping_init >= self.damping_min) {
+            return bad(
+                "damping_init",
+                format!("must be finite and >= damping_min, got {}", self.damping_init),
+            );
         }
-        if !(self.mu_max.is_finite() && self.mu_max >= self.mu_init) {
-            return bad("mu_max", format!("must be finite and >= mu_init, got {}", self.mu_max));
-        }
-        if !(self.mu_factor.is_finite() && self.mu_factor > 1.0) {
-            return bad("mu_factor", format!("must be > 1, got {}", self.mu_factor));
-        }
+        check_damping_growth("ilqg", self.damping_init, self.damping_max, self.damping_factor)?;
         if self.alphas.is_empty() || self.alphas.iter().any(|a| !(*a > 0.0 && *a <= 1.0)) {
             return bad("alphas", "must be a non-empty list of values in (0, 1]".into());
         }
@@ -106,14 +108,14 @@ pub struct IlqgSolution {
     pub cost_history: Vec<f64>,
     /// How many backward passes ran.
     pub iterations: usize,
-    /// Whether the convergence test passed (rather than running out of iterations or μ).
+    /// Whether the convergence test passed (rather than running out of iterations or ν).
     pub converged: bool,
 }
 
 /// Optimizes the actions from the open-loop rollout of `u_init` from `x0` (T = `u_init.len()`).
 ///
 /// Each iteration linearizes at the current trajectory, runs the backward pass (growing μ
-/// until Q_uu + μI is positive definite), then tries the step sizes of `params.alphas` with
+/// until Q_uu + νI is positive definite), then tries the step sizes of `params.alphas` with
 /// rollouts u_t = û_t + α k_t + K_t (x_t − x̂_t) on the real dynamics, accepting the first that
 /// lowers the cost. A rollout whose dynamics fail or diverge counts as a rejected step.
 pub fn optimize(
@@ -146,7 +148,7 @@ pub fn optimize(
     let mut history = vec![total];
     let noise = DMatrix::zeros(n, n);
     let mut ws = MeanPassWorkspace::new(n, m);
-    let mut mu = params.mu_init;
+    let mut damping = params.damping_init;
     let mut last = MeanPass {
         k: vec![DVector::zeros(m); horizon],
         big_k: vec![DMatrix::zeros(m, n); horizon],
@@ -159,16 +161,16 @@ pub fn optimize(
         let lin = linearize::linearize(dynamics, &x, &u, &params.fd, &noise)?;
         let quad = linearize::expand_cost(cost, &x, &u)?;
         let pass = loop {
-            match backward::mean_pass(&lin, &quad, &x, &u, None, mu, &mut ws) {
+            match backward::mean_pass(&lin, &quad, &x, &u, None, damping, &mut ws) {
                 Ok(pass) => break pass,
                 Err(failure) => {
-                    if mu >= params.mu_max {
+                    if damping >= params.damping_max {
                         return Err(CoreError::IndefiniteQuu {
                             t: failure.t,
-                            mu_max: params.mu_max,
+                            mu_max: params.damping_max,
                         });
                     }
-                    mu = grow_mu(mu, params.mu_factor, params.mu_max);
+                    damping = grow_damping(damping, params.damping_factor, params.damping_max);
                 }
             }
         };
@@ -187,17 +189,17 @@ pub fn optimize(
                 u = u_new;
                 total = cost_new;
                 history.push(total);
-                mu = (mu / params.mu_factor).max(params.mu_min);
+                damping = (damping / params.damping_factor).max(params.damping_min);
                 if decrease <= params.tolerance * total.abs() {
                     converged = true;
                     break;
                 }
             }
             None => {
-                if mu >= params.mu_max {
+                if damping >= params.damping_max {
                     break;
                 }
-                mu = grow_mu(mu, params.mu_factor, params.mu_max);
+                damping = grow_damping(damping, params.damping_factor, params.damping_max);
             }
         }
     }
@@ -213,9 +215,9 @@ pub fn optimize(
     })
 }
 
-/// The next Levenberg–Marquardt μ after a failure: ×factor, starting from 1e-12 when μ = 0.
-pub(crate) fn grow_mu(mu: f64, factor: f64, mu_max: f64) -> f64 {
-    (mu * factor).max(1e-12).min(mu_max)
+/// The next Levenberg–Marquardt ν after a failure: ×factor, starting from 1e-12 when ν = 0.
+pub(crate) fn grow_damping(damping: f64, factor: f64, damping_max: f64) -> f64 {
+    (damping * factor).max(1e-12).min(damping_max)
 }
 
 type Rollout = (Vec<DVector<f64>>, Vec<DVector<f64>>, f64);
@@ -249,7 +251,7 @@ fn line_search(
 
 /// Σ_t ℓ_t(x_t, u_t), an error if it is not finite.
 pub(crate) fn total_cost(cost: &dyn Cost, x: &[DVector<f64>], u: &[DVector<f64>]) -> Result<f64> {
-    let total: f64 = (0..x.len()).map(|t| cost.value(t, &x[t], &u[t])).sum();
+    let total = trajectory_cost(cost, x, u);
     if !total.is_finite() {
         return Err(CoreError::NonFinite { what: "total cost".into() });
     }

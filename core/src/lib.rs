@@ -8,6 +8,7 @@
 //! | [`dynamics`], [`cost`], [`policy_linearization`], [`problem`] | the traits the algorithm is written against |
 //! | [`trajectory`], [`linear_dynamics`], [`quadratic_cost`] | the checked data types of Section 3.1 |
 //! | [`linearize`] | finite-difference linearization of any [`Dynamics`] along a trajectory |
+//! | [`linalg`] | allocation-free dense kernels: Cholesky, small products, Jacobi eigendecomposition |
 //! | [`ilqg`] | unconstrained iLQG/DDP, used to initialize trajectories |
 //! | [`trajopt`] | the CGPS trajectory optimization iteration (Algorithm 2) |
 //! | [`sampling`] | samples of q(x_t): rollouts and Gaussian marginals |
@@ -30,6 +31,7 @@ pub mod error;
 pub mod fit;
 pub mod ilqg;
 pub mod kl;
+pub mod linalg;
 pub mod linear_dynamics;
 pub mod linearize;
 pub mod policy;
@@ -43,7 +45,7 @@ pub mod trajectory;
 pub mod trajopt;
 pub mod verdict;
 
-pub use cost::{Cost, CostDerivatives, ScaledCost};
+pub use cost::{Cost, CostDerivatives, ScaledCost, trajectory_cost};
 pub use dynamics::Dynamics;
 pub use error::{CoreError, Result};
 pub use linear_dynamics::{LinearDynamics, LinearDynamicsParts};

@@ -94,7 +94,7 @@ fn indefinite_quu_after_max_regularization_names_the_time_step() {
         horizon,
     );
     cost.r_override = Some((3, DMatrix::from_element(1, 1, -1e8)));
-    let params = IlqgParams { mu_max: 1e4, ..IlqgParams::default() };
+    let params = IlqgParams { damping_max: 1e4, ..IlqgParams::default() };
     let x0 = DVector::from_vec(vec![1.0, 0.0]);
     let result = ilqg::optimize(&sys, &cost, &x0, &vec![DVector::zeros(1); horizon], &params);
     crate::assert_err!(result, CoreError::IndefiniteQuu { t: 3, .. });
@@ -139,10 +139,10 @@ fn bad_inputs_are_typed_errors() {
     );
     for bad in [
         IlqgParams { max_iterations: 0, ..p.clone() },
-        IlqgParams { mu_factor: 1.0, ..p.clone() },
+        IlqgParams { damping_factor: 1.0, ..p.clone() },
         IlqgParams { alphas: vec![], ..p.clone() },
         IlqgParams { alphas: vec![1.0, 1.5], ..p.clone() },
-        IlqgParams { mu_init: f64::NAN, ..p.clone() },
+        IlqgParams { damping_init: f64::NAN, ..p.clone() },
         IlqgParams { tolerance: -1.0, ..p.clone() },
     ] {
         crate::assert_err!(

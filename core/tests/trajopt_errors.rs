@@ -168,7 +168,7 @@ fn non_spd_a_cov_is_a_typed_error_with_the_time_step() {
 fn indefinite_quu_after_max_regularization_names_the_time_step() {
     let (sys, mut cost, q, pi) = problem();
     cost.r_override = Some((3, DMatrix::identity(2, 2) * -1e8));
-    let p = TrajOptParams { mu_max: 1e4, ..TrajOptParams::default() };
+    let p = TrajOptParams { damping_max: 1e4, ..TrajOptParams::default() };
     let lambda = vec![1.0; T];
     crate::assert_err!(
         trajopt::optimize_iteration(&q, &sys, &cost, Some(&pi), &lambda, &p, &mut rng()),
@@ -194,14 +194,14 @@ fn invalid_parameters_are_rejected() {
     for bad in [
         TrajOptParams { policy_terms: PolicyTermsMode::MonteCarlo { samples: 0 }, ..d.clone() },
         TrajOptParams { noise_variance: -1.0, ..d.clone() },
-        TrajOptParams { mu_factor: 0.5, ..d.clone() },
-        TrajOptParams { mu_init: 0.0, ..d.clone() },
-        TrajOptParams { mu_max: 1e-9, ..d.clone() },
+        TrajOptParams { damping_factor: 0.5, ..d.clone() },
+        TrajOptParams { damping_init: 0.0, ..d.clone() },
+        TrajOptParams { damping_max: 1e-9, ..d.clone() },
         TrajOptParams { alphas: vec![], ..d.clone() },
         TrajOptParams { alphas: vec![0.0], ..d.clone() },
-        TrajOptParams { inner_iterations: 0, ..d.clone() },
+        TrajOptParams { k_a_iterations: 0, ..d.clone() },
         TrajOptParams { outer_iterations: 0, ..d.clone() },
-        TrajOptParams { inner_tolerance: f64::NAN, ..d.clone() },
+        TrajOptParams { k_a_tolerance: f64::NAN, ..d.clone() },
         TrajOptParams { sigma_floor: 0.0, ..d.clone() },
         TrajOptParams { fd: cgps_core::linearize::FdParams { epsilon: 0.0, ..d.fd }, ..d.clone() },
     ] {
@@ -222,7 +222,7 @@ fn params_serde_defaults_round_trip_and_reject_unknown_fields() {
     .expect("parses");
     assert_eq!(partial.policy_terms, PolicyTermsMode::MonteCarlo { samples: 12 });
     assert_eq!(partial.outer_iterations, 3);
-    assert_eq!(partial.inner_iterations, d.inner_iterations);
+    assert_eq!(partial.k_a_iterations, d.k_a_iterations);
     assert!(serde_json::from_str::<TrajOptParams>(r#"{"inner_iteration":3}"#).is_err());
     assert!(serde_json::from_str::<TrajOptParams>(r#"{"policy_terms":"laplace"}"#).is_ok());
 }

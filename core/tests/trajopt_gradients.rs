@@ -216,8 +216,8 @@ fn covariance_pass_lowers_the_lagrangian_and_zeroes_l_a_and_l_k() {
     .expect("valid q");
     let params = trajopt::TrajOptParams {
         noise_variance: 0.0,
-        inner_iterations: 200,
-        inner_tolerance: 1e-13,
+        k_a_iterations: 200,
+        k_a_tolerance: 1e-13,
         outer_iterations: 50,
         outer_tolerance: 1e-13,
         alphas: vec![1e-12],

@@ -71,7 +71,7 @@ fn a_rejected_newton_step_is_retried_with_a_larger_mu_and_then_improves_the_cost
 
     let (retried, report) = run(TrajOptParams::default().line_search_retries);
     assert!(report.alpha > 0.0, "a regularized step must be accepted");
-    assert!(report.mean_pass_mu > 0.0, "the accepted step comes from a retry (μ > 0)");
+    assert!(report.mean_pass_damping > 0.0, "the accepted step comes from a retry (μ > 0)");
     assert!(report.line_search_trials > TrajOptParams::default().alphas.len());
     assert!(report.merit_after < report.merit_before);
     let after = nominal_cost(&retried, &cost);

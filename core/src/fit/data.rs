@@ -77,12 +77,7 @@ impl FitData {
             });
         }
         for (g, group) in groups.iter().enumerate() {
-            if !(group.lambda.is_finite() && group.lambda >= 0.0) {
-                return Err(CoreError::InvalidParameter {
-                    name: format!("fit groups[{g}].lambda"),
-                    reason: format!("{} is not finite and >= 0", group.lambda),
-                });
-            }
+            check::non_negative(|| format!("fit groups[{g}].lambda"), group.lambda)?;
             check::matrix(|| format!("fit groups[{g}].a_inv"), &group.a_inv, m, m)?;
             check::spd("fit group a_inv", g, &group.a_inv)?;
         }

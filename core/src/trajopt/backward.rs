@@ -5,7 +5,7 @@
 //! δμ_t = μπ(x̂_t) − û_t is the policy's mean relative to the nominal action (the paper writes
 //! μπ(x̂_t) because it takes û = 0). The minimizer is δu = k_t + K_t δx with
 //!
-//! - H = Q_uu + λ A⁻¹ (+ μ I, Levenberg–Marquardt)
+//! - H = Q_uu + λ A⁻¹ (+ ν I, Levenberg–Marquardt)
 //! - k_t = −H⁻¹ (Q_u − λ A⁻¹ δμ_t)                                            (Eq. 3)
 //! - K_t = −H⁻¹ (Q_ux − λ A⁻¹ μπ_x,t)                                          (Eq. 4)
 //! - L_x = Q_x + Kᵀ Q_u + Kᵀ Q_uu k + Q_xu k + λ (K − μπ_x)ᵀ A⁻¹ (k − δμ)      (Eq. 5)
@@ -19,10 +19,11 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::linalg;
 use crate::linear_dynamics::LinearDynamics;
 use crate::quadratic_cost::QuadraticCost;
 
-use super::dense;
+use super::q_expansion::QExpansion;
 
 /// The policy terms of the mean pass at every time step: λ_t, A_t⁻¹, μπ_t (the policy mean to
 /// compare with û_t, absolute) and μπ_x,t.
@@ -60,20 +61,9 @@ pub struct NotPositiveDefiniteAt {
 /// Work buffers of one mean pass, sized for n states and m actions.
 #[derive(Debug, Clone)]
 pub struct MeanPassWorkspace {
-    v_x: DVector<f64>,
-    v_xx: DMatrix<f64>,
-    vd: DVector<f64>,
-    q_x: DVector<f64>,
-    q_u: DVector<f64>,
-    q_xx: DMatrix<f64>,
-    q_ux: DMatrix<f64>,
-    q_uu: DMatrix<f64>,
+    q: QExpansion,
     q_ux_t: DMatrix<f64>,
     p: DMatrix<f64>,
-    f_x_t: DMatrix<f64>,
-    f_u_t: DMatrix<f64>,
-    v_f_x: DMatrix<f64>,
-    v_f_u: DMatrix<f64>,
     h: DMatrix<f64>,
     chol: DMatrix<f64>,
     g: DMatrix<f64>,
@@ -86,27 +76,15 @@ pub struct MeanPassWorkspace {
     a_inv_diff: DMatrix<f64>,
     mu_gap: DVector<f64>,
     a_inv_gap: DVector<f64>,
-    defect: DVector<f64>,
 }
 
 impl MeanPassWorkspace {
     /// Buffers for n states and m actions.
     pub fn new(n: usize, m: usize) -> Self {
         Self {
-            v_x: DVector::zeros(n),
-            v_xx: DMatrix::zeros(n, n),
-            vd: DVector::zeros(n),
-            q_x: DVector::zeros(n),
-            q_u: DVector::zeros(m),
-            q_xx: DMatrix::zeros(n, n),
-            q_ux: DMatrix::zeros(m, n),
-            q_uu: DMatrix::zeros(m, m),
+            q: QExpansion::new(n, m),
             q_ux_t: DMatrix::zeros(n, m),
             p: DMatrix::zeros(n, n),
-            f_x_t: DMatrix::zeros(n, n),
-            f_u_t: DMatrix::zeros(m, n),
-            v_f_x: DMatrix::zeros(n, n),
-            v_f_u: DMatrix::zeros(n, m),
             h: DMatrix::zeros(m, m),
             chol: DMatrix::zeros(m, m),
             g: DMatrix::zeros(m, n),
@@ -119,12 +97,11 @@ impl MeanPassWorkspace {
             a_inv_diff: DMatrix::zeros(m, n),
             mu_gap: DVector::zeros(m),
             a_inv_gap: DVector::zeros(m),
-            defect: DVector::zeros(n),
         }
     }
 }
 
-/// Runs the mean backward pass with Levenberg–Marquardt regularization `mu_reg` (added to the
+/// Runs the mean backward pass with the Levenberg–Marquardt damping ν = `damping` (added to the
 /// diagonal of H). Shapes must already be consistent (checked by the callers); `x_hat`, `u_hat`
 /// are the nominal the expansions were taken at.
 pub fn mean_pass(
@@ -133,7 +110,7 @@ pub fn mean_pass(
     x_hat: &[DVector<f64>],
     u_hat: &[DVector<f64>],
     pull: Option<&PolicyPull<'_>>,
-    mu_reg: f64,
+    damping: f64,
     ws: &mut MeanPassWorkspace,
 ) -> Result<MeanPass, NotPositiveDefiniteAt> {
     let horizon = quad.len();
@@ -143,34 +120,33 @@ pub fn mean_pass(
         big_k: vec![DMatrix::zeros(m, n); horizon],
         dv: [0.0, 0.0],
     };
-    ws.v_x.fill(0.0);
-    ws.v_xx.fill(0.0);
+    ws.q.reset();
     for t in (0..horizon).rev() {
         let l = &quad.terms()[t];
-        build_q(ws, lin, l, x_hat, u_hat, t);
+        ws.q.build(lin, l, x_hat, u_hat, t);
         // H and the gradients g = Q_ux − λA⁻¹μπ_x, g_u = Q_u − λA⁻¹δμ.
-        ws.h.copy_from(&ws.q_uu);
-        dense::add_diagonal(&mut ws.h, mu_reg);
-        ws.g.copy_from(&ws.q_ux);
-        ws.g_u.copy_from(&ws.q_u);
+        ws.h.copy_from(&ws.q.q_uu);
+        linalg::add_diagonal(&mut ws.h, damping);
+        ws.g.copy_from(&ws.q.q_ux);
+        ws.g_u.copy_from(&ws.q.q_u);
         let lambda = pull.map_or(0.0, |p| p.lambda[t]);
         if let Some(p) = pull.filter(|_| lambda > 0.0) {
             ws.h.zip_apply(&p.a_inv[t], |h, a| *h += lambda * a);
-            dense::gemm_small(-lambda, &p.a_inv[t], &p.mu_x[t], 1.0, &mut ws.g);
+            linalg::gemm_small(-lambda, &p.a_inv[t], &p.mu_x[t], 1.0, &mut ws.g);
             ws.mu_gap.copy_from(&p.mu[t]);
             ws.mu_gap -= &u_hat[t];
             ws.g_u.gemv(-lambda, &p.a_inv[t], &ws.mu_gap, 1.0);
         }
-        if !dense::cholesky_into(&ws.h, &mut ws.chol) {
+        if !linalg::cholesky_into(&ws.h, &mut ws.chol) {
             return Err(NotPositiveDefiniteAt { t });
         }
         let big_k = &mut out.big_k[t];
         big_k.copy_from(&ws.g);
-        dense::cholesky_solve_in_place(&ws.chol, big_k);
+        linalg::cholesky_solve_in_place(&ws.chol, big_k);
         big_k.neg_mut();
         let k = &mut out.k[t];
         k.copy_from(&ws.g_u);
-        dense::cholesky_solve_vec_in_place(&ws.chol, k);
+        linalg::cholesky_solve_vec_in_place(&ws.chol, k);
         k.neg_mut();
         out.dv[0] += k.dot(&ws.g_u);
         ws.w_u.gemv(1.0, &ws.h, k, 0.0);
@@ -178,44 +154,6 @@ pub fn mean_pass(
         value_update(ws, big_k, k, pull.filter(|_| lambda > 0.0), lambda, u_hat, t);
     }
     Ok(out)
-}
-
-/// Q_x, Q_u, Q_xx, Q_ux, Q_uu at t from ℓ_t and (v_x, v_xx) of t + 1.
-pub(crate) fn build_q(
-    ws: &mut MeanPassWorkspace,
-    lin: &LinearDynamics,
-    l: &crate::cost::CostDerivatives,
-    x_hat: &[DVector<f64>],
-    u_hat: &[DVector<f64>],
-    t: usize,
-) {
-    ws.q_x.copy_from(&l.l_x);
-    ws.q_u.copy_from(&l.l_u);
-    ws.q_xx.copy_from(&l.l_xx);
-    ws.q_ux.copy_from(&l.l_ux);
-    ws.q_uu.copy_from(&l.l_uu);
-    if t + 1 >= x_hat.len() {
-        return;
-    }
-    let (f_x, f_u) = (&lin.f_x()[t], &lin.f_u()[t]);
-    // d_t = f_x x̂ + f_u û + f_c − x̂_{t+1}.
-    ws.defect.copy_from(&lin.f_c()[t]);
-    ws.defect.gemv(1.0, f_x, &x_hat[t], 1.0);
-    ws.defect.gemv(1.0, f_u, &u_hat[t], 1.0);
-    ws.defect -= &x_hat[t + 1];
-    ws.vd.copy_from(&ws.v_x);
-    ws.vd.gemv(1.0, &ws.v_xx, &ws.defect, 1.0);
-    f_x.transpose_to(&mut ws.f_x_t);
-    f_u.transpose_to(&mut ws.f_u_t);
-    ws.q_x.gemv(1.0, &ws.f_x_t, &ws.vd, 1.0);
-    ws.q_u.gemv(1.0, &ws.f_u_t, &ws.vd, 1.0);
-    dense::gemm_into(1.0, &ws.v_xx, f_x, 0.0, &mut ws.v_f_x);
-    dense::gemm_into(1.0, &ws.f_x_t, &ws.v_f_x, 1.0, &mut ws.q_xx);
-    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_x, 1.0, &mut ws.q_ux);
-    dense::gemm_into(1.0, &ws.v_xx, f_u, 0.0, &mut ws.v_f_u);
-    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_u, 1.0, &mut ws.q_uu);
-    dense::symmetrize(&mut ws.q_xx);
-    dense::symmetrize(&mut ws.q_uu);
 }
 
 /// L_x and L_xx of Eq. 5 for the gains (k, K), written into (v_x, v_xx).
@@ -230,31 +168,31 @@ fn value_update(
 ) {
     // With W = ½ Q_uu K + Q_ux and P = Kᵀ W: Kᵀ Q_uu K + Kᵀ Q_ux + Q_xu K = P + Pᵀ, one
     // n×m×n product instead of two.
-    ws.w.copy_from(&ws.q_ux);
-    dense::gemm_small(0.5, &ws.q_uu, big_k, 1.0, &mut ws.w);
-    ws.w_u.copy_from(&ws.q_u);
-    ws.w_u.gemv(1.0, &ws.q_uu, k, 1.0);
+    ws.w.copy_from(&ws.q.q_ux);
+    linalg::gemm_small(0.5, &ws.q.q_uu, big_k, 1.0, &mut ws.w);
+    ws.w_u.copy_from(&ws.q.q_u);
+    ws.w_u.gemv(1.0, &ws.q.q_uu, k, 1.0);
     big_k.transpose_to(&mut ws.k_t);
-    ws.q_ux.transpose_to(&mut ws.q_ux_t);
-    ws.v_x.copy_from(&ws.q_x);
-    ws.v_x.gemv(1.0, &ws.k_t, &ws.w_u, 1.0);
-    ws.v_x.gemv(1.0, &ws.q_ux_t, k, 1.0);
-    dense::gemm_into(1.0, &ws.k_t, &ws.w, 0.0, &mut ws.p);
-    ws.v_xx.copy_from(&ws.q_xx);
-    dense::add_with_transpose(&mut ws.v_xx, &ws.p);
+    ws.q.q_ux.transpose_to(&mut ws.q_ux_t);
+    ws.q.v_x.copy_from(&ws.q.q_x);
+    ws.q.v_x.gemv(1.0, &ws.k_t, &ws.w_u, 1.0);
+    ws.q.v_x.gemv(1.0, &ws.q_ux_t, k, 1.0);
+    linalg::gemm_into(1.0, &ws.k_t, &ws.w, 0.0, &mut ws.p);
+    ws.q.v_xx.copy_from(&ws.q.q_xx);
+    linalg::add_with_transpose(&mut ws.q.v_xx, &ws.p);
     if let Some(p) = pull {
         // λ Dᵀ A⁻¹ D and λ Dᵀ A⁻¹ (k − δμ), D = K − μπ_x.
         ws.diff.copy_from(big_k);
         ws.diff -= &p.mu_x[t];
         ws.diff.transpose_to(&mut ws.diff_t);
-        dense::gemm_small(1.0, &p.a_inv[t], &ws.diff, 0.0, &mut ws.a_inv_diff);
-        dense::gemm_into(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0, &mut ws.v_xx);
+        linalg::gemm_small(1.0, &p.a_inv[t], &ws.diff, 0.0, &mut ws.a_inv_diff);
+        linalg::gemm_into(lambda, &ws.diff_t, &ws.a_inv_diff, 1.0, &mut ws.q.v_xx);
         // k − δμ = k − (μπ − û).
         ws.mu_gap.copy_from(k);
         ws.mu_gap -= &p.mu[t];
         ws.mu_gap += &u_hat[t];
         ws.a_inv_gap.gemv(1.0, &p.a_inv[t], &ws.mu_gap, 0.0);
-        ws.v_x.gemv(lambda, &ws.diff_t, &ws.a_inv_gap, 1.0);
+        ws.q.v_x.gemv(lambda, &ws.diff_t, &ws.a_inv_gap, 1.0);
     }
-    dense::symmetrize(&mut ws.v_xx);
+    linalg::symmetrize(&mut ws.q.v_xx);
 }

@@ -8,20 +8,21 @@
 //! repeats until S_t and A_t stop changing.
 //!
 //! The recursion keeps V_xx = 2 L_S (the Hessian of the value, as in the mean pass). Q_uu is
-//! regularized (μI, growing from 0) only where it is not positive definite; V_xx uses the
+//! regularized (a damping νI, growing from 0) only where it is not positive definite; V_xx uses the
 //! unregularized Q_uu so that it stays the exact derivative of the Lagrangian for the K_t, A_t
 //! chosen.
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{CoreError, Result};
+use crate::linalg;
 use crate::linear_dynamics::LinearDynamics;
 use crate::quadratic_cost::QuadraticCost;
 
-use super::dense;
 use super::eq8::Eq8Solver;
 use super::params::TrajOptParams;
 use super::policy_terms::PolicyTerms;
+use super::q_expansion::QExpansion;
 
 /// What the covariance pass reads: the model at the (new) nominal and the policy terms there.
 #[derive(Debug, Clone, Copy)]
@@ -59,16 +60,10 @@ pub struct CovarianceResult {
 /// Work buffers of the covariance pass, allocated once per pass.
 #[derive(Debug, Clone)]
 pub struct CovarianceWorkspace {
-    v_xx: DMatrix<f64>,
-    q_xx: DMatrix<f64>,
-    q_ux: DMatrix<f64>,
-    q_uu: DMatrix<f64>,
+    q: QExpansion,
     q_reg: DMatrix<f64>,
     p: DMatrix<f64>,
-    f_x_t: DMatrix<f64>,
     f_u_t: DMatrix<f64>,
-    v_f_x: DMatrix<f64>,
-    v_f_u: DMatrix<f64>,
     h: DMatrix<f64>,
     chol: DMatrix<f64>,
     a_inv: DMatrix<f64>,
@@ -100,16 +95,10 @@ impl CovarianceWorkspace {
     pub fn new(n: usize, m: usize, horizon: usize) -> Self {
         let z = DMatrix::zeros;
         Self {
-            v_xx: z(n, n),
-            q_xx: z(n, n),
-            q_ux: z(m, n),
-            q_uu: z(m, m),
+            q: QExpansion::new(n, m),
             q_reg: z(m, m),
             p: z(n, n),
-            f_x_t: z(n, n),
             f_u_t: z(m, n),
-            v_f_x: z(n, n),
-            v_f_u: z(n, m),
             h: z(m, m),
             chol: z(m, m),
             a_inv: z(m, m),
@@ -171,7 +160,11 @@ pub fn covariance_pass(
         let s_change = if outer == 1 {
             f64::INFINITY
         } else {
-            s_cov.iter().zip(&ws.s_prev).map(|(a, b)| dense::max_abs_diff(a, b)).fold(0.0, f64::max)
+            s_cov
+                .iter()
+                .zip(&ws.s_prev)
+                .map(|(a, b)| linalg::max_abs_diff(a, b))
+                .fold(0.0, f64::max)
         };
         for (prev, s) in ws.s_prev.iter_mut().zip(&s_cov) {
             prev.copy_from(s);
@@ -207,17 +200,17 @@ pub fn forward_s(
     for t in 0..s_cov.len() - 1 {
         let (f_x, f_u) = (&lin.f_x()[t], &lin.f_u()[t]);
         ws.closed.copy_from(f_x);
-        dense::gemm_into(1.0, f_u, &big_k[t], 1.0, &mut ws.closed);
+        linalg::gemm_into(1.0, f_u, &big_k[t], 1.0, &mut ws.closed);
         let (done, rest) = s_cov.split_at_mut(t + 1);
-        dense::gemm_into(1.0, &ws.closed, &done[t], 0.0, &mut ws.closed_s);
+        linalg::gemm_into(1.0, &ws.closed, &done[t], 0.0, &mut ws.closed_s);
         ws.closed.transpose_to(&mut ws.closed_t);
         f_u.transpose_to(&mut ws.f_u_t);
-        dense::gemm_into(1.0, f_u, &a_cov[t], 0.0, &mut ws.f_u_a);
+        linalg::gemm_into(1.0, f_u, &a_cov[t], 0.0, &mut ws.f_u_a);
         let next = &mut rest[0];
         next.copy_from(&lin.noise()[t]);
-        dense::gemm_into(1.0, &ws.closed_s, &ws.closed_t, 1.0, next);
-        dense::gemm_into(1.0, &ws.f_u_a, &ws.f_u_t, 1.0, next);
-        dense::symmetrize(next);
+        linalg::gemm_into(1.0, &ws.closed_s, &ws.closed_t, 1.0, next);
+        linalg::gemm_into(1.0, &ws.f_u_a, &ws.f_u_t, 1.0, next);
+        linalg::symmetrize(next);
     }
 }
 
@@ -241,18 +234,18 @@ pub fn backward_sweep(
 ) -> Result<SweepStats> {
     let horizon = input.quad.len();
     let mut stats = SweepStats { max_inner: 0, a_change: 0.0 };
-    ws.v_xx.fill(0.0);
+    ws.q.reset();
     for t in (0..horizon).rev() {
         let (terms, lambda) = prepare_step(ws, input, t, params)?;
         let a_before_change;
         match terms {
             None => {
                 // λ = 0: K = −Q_uu⁻¹ Q_ux and A = Q_uu⁻¹ (maximum-entropy LQG).
-                big_k[t].copy_from(&ws.q_ux);
-                dense::cholesky_solve_in_place(&ws.chol, &mut big_k[t]);
+                big_k[t].copy_from(&ws.q.q_ux);
+                linalg::cholesky_solve_in_place(&ws.chol, &mut big_k[t]);
                 big_k[t].neg_mut();
-                dense::cholesky_inverse_into(&ws.chol, &mut ws.a_new);
-                a_before_change = dense::max_abs_diff(&ws.a_new, &a_cov[t]);
+                linalg::cholesky_inverse_into(&ws.chol, &mut ws.a_new);
+                a_before_change = linalg::max_abs_diff(&ws.a_new, &a_cov[t]);
                 a_cov[t].copy_from(&ws.a_new);
                 stats.max_inner = stats.max_inner.max(1);
             }
@@ -270,7 +263,7 @@ pub fn backward_sweep(
                     params,
                 )?;
                 stats.max_inner = stats.max_inner.max(used);
-                a_before_change = dense::max_abs_diff(&ws.a_start, &a_cov[t]);
+                a_before_change = linalg::max_abs_diff(&ws.a_start, &a_cov[t]);
             }
         }
         stats.a_change = stats.a_change.max(a_before_change);
@@ -290,13 +283,13 @@ pub fn feedback_sweep(
     ws: &mut CovarianceWorkspace,
 ) -> Result<()> {
     let horizon = input.quad.len();
-    ws.v_xx.fill(0.0);
+    ws.q.reset();
     for t in (0..horizon).rev() {
         let (terms, lambda) = prepare_step(ws, input, t, params)?;
         match terms {
             None => {
-                big_k[t].copy_from(&ws.q_ux);
-                dense::cholesky_solve_in_place(&ws.chol, &mut big_k[t]);
+                big_k[t].copy_from(&ws.q.q_ux);
+                linalg::cholesky_solve_in_place(&ws.chol, &mut big_k[t]);
                 big_k[t].neg_mut();
             }
             Some(terms) => {
@@ -320,51 +313,25 @@ fn prepare_step<'a>(
     t: usize,
     params: &TrajOptParams,
 ) -> Result<(Option<&'a PolicyTerms>, f64)> {
-    build_q(ws, input.lin, &input.quad.terms()[t], t, input.quad.len());
+    ws.q.build_hessian(input.lin, &input.quad.terms()[t], t, input.quad.len());
     regularize(ws, t, params)?;
     let lambda = input.policy.map_or(0.0, |(_, lambda)| lambda[t]);
     Ok((input.policy.map(|(terms, _)| terms).filter(|_| lambda > 0.0), lambda))
 }
 
-/// Q_xx, Q_ux, Q_uu at t from ℓ_t and V_xx of t + 1.
-fn build_q(
-    ws: &mut CovarianceWorkspace,
-    lin: &LinearDynamics,
-    l: &crate::cost::CostDerivatives,
-    t: usize,
-    horizon: usize,
-) {
-    ws.q_xx.copy_from(&l.l_xx);
-    ws.q_ux.copy_from(&l.l_ux);
-    ws.q_uu.copy_from(&l.l_uu);
-    if t + 1 >= horizon {
-        return;
-    }
-    let (f_x, f_u) = (&lin.f_x()[t], &lin.f_u()[t]);
-    f_x.transpose_to(&mut ws.f_x_t);
-    f_u.transpose_to(&mut ws.f_u_t);
-    dense::gemm_into(1.0, &ws.v_xx, f_x, 0.0, &mut ws.v_f_x);
-    dense::gemm_into(1.0, &ws.f_x_t, &ws.v_f_x, 1.0, &mut ws.q_xx);
-    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_x, 1.0, &mut ws.q_ux);
-    dense::gemm_into(1.0, &ws.v_xx, f_u, 0.0, &mut ws.v_f_u);
-    dense::gemm_into(1.0, &ws.f_u_t, &ws.v_f_u, 1.0, &mut ws.q_uu);
-    dense::symmetrize(&mut ws.q_xx);
-    dense::symmetrize(&mut ws.q_uu);
-}
-
-/// Factors Q_uu + μI with the smallest μ ∈ {0, μ_init, μ_init·factor, …} that makes it SPD.
+/// Factors Q_uu + νI with the smallest damping ν of [`TrajOptParams::next_damping`]'s
+/// schedule from 0 that makes it SPD.
 fn regularize(ws: &mut CovarianceWorkspace, t: usize, params: &TrajOptParams) -> Result<()> {
-    let mut mu = 0.0;
+    let mut damping = 0.0;
     loop {
-        ws.q_reg.copy_from(&ws.q_uu);
-        dense::add_diagonal(&mut ws.q_reg, mu);
-        if dense::cholesky_into(&ws.q_reg, &mut ws.chol) {
+        ws.q_reg.copy_from(&ws.q.q_uu);
+        linalg::add_diagonal(&mut ws.q_reg, damping);
+        if linalg::cholesky_into(&ws.q_reg, &mut ws.chol) {
             return ws.eq8.factor(&ws.q_reg, t);
         }
-        if mu >= params.mu_max {
-            return Err(CoreError::IndefiniteQuu { t, mu_max: params.mu_max });
-        }
-        mu = if mu == 0.0 { params.mu_init } else { (mu * params.mu_factor).min(params.mu_max) };
+        damping = params
+            .next_damping(damping)
+            .ok_or(CoreError::IndefiniteQuu { t, mu_max: params.damping_max })?;
     }
 }
 
@@ -395,27 +362,27 @@ fn iterate_k_a(
     let mu_x = &terms.mu_x[t];
     // R = Q_ux + Q_uu μπ_x (m×n) and P = R S Rᵀ (m×m).
     r_into_diff(ws, mu_x);
-    dense::gemm_small(1.0, &ws.diff, s, 0.0, &mut ws.diff_s);
+    linalg::gemm_small(1.0, &ws.diff, s, 0.0, &mut ws.diff_s);
     ws.diff.transpose_to(&mut ws.diff_t);
-    dense::gemm_small(1.0, &ws.diff_s, &ws.diff_t, 0.0, &mut ws.r_s_r);
+    linalg::gemm_small(1.0, &ws.diff_s, &ws.diff_t, 0.0, &mut ws.r_s_r);
     let mut used = 0;
-    for _ in 0..params.inner_iterations {
+    for _ in 0..params.k_a_iterations {
         used += 1;
         // Eq. 7 through H = Q_uu + λA⁻¹.
         factor_h(ws, lambda, t)?;
         // M = Σπ + δδᵀ + H⁻¹ P H⁻¹.
         ws.m_half.copy_from(&ws.r_s_r);
-        dense::cholesky_solve_in_place(&ws.chol, &mut ws.m_half);
+        linalg::cholesky_solve_in_place(&ws.chol, &mut ws.m_half);
         ws.m_half.transpose_to(&mut ws.m_mat);
-        dense::cholesky_solve_in_place(&ws.chol, &mut ws.m_mat);
+        linalg::cholesky_solve_in_place(&ws.chol, &mut ws.m_mat);
         ws.m_mat += &terms.sigma;
         ws.m_mat.ger(1.0, &ws.delta, &ws.delta, 1.0);
-        dense::symmetrize(&mut ws.m_mat);
+        linalg::symmetrize(&mut ws.m_mat);
         ws.eq8.solve_into(&ws.m_mat, lambda, t, &mut ws.a_new, &mut ws.a_inv_new)?;
-        let change = dense::max_abs_diff(&ws.a_new, a);
+        let change = linalg::max_abs_diff(&ws.a_new, a);
         a.copy_from(&ws.a_new);
         ws.a_inv.copy_from(&ws.a_inv_new);
-        if change <= params.inner_tolerance {
+        if change <= params.k_a_tolerance {
             break;
         }
     }
@@ -426,10 +393,10 @@ fn iterate_k_a(
 
 /// A⁻¹ into `ws.a_inv` (through its Cholesky factor, in `ws.h`).
 fn invert_a(ws: &mut CovarianceWorkspace, a: &DMatrix<f64>, t: usize) -> Result<()> {
-    if !dense::cholesky_into(a, &mut ws.h) {
+    if !linalg::cholesky_into(a, &mut ws.h) {
         return Err(CoreError::NotPositiveDefinite { what: "a_cov".into(), t });
     }
-    dense::cholesky_inverse_into(&ws.h, &mut ws.a_inv);
+    linalg::cholesky_inverse_into(&ws.h, &mut ws.a_inv);
     Ok(())
 }
 
@@ -438,7 +405,7 @@ fn invert_a(ws: &mut CovarianceWorkspace, a: &DMatrix<f64>, t: usize) -> Result<
 fn factor_h(ws: &mut CovarianceWorkspace, lambda: f64, t: usize) -> Result<()> {
     ws.h.copy_from(&ws.q_reg);
     ws.h.zip_apply(&ws.a_inv, |h, a| *h += lambda * a);
-    if !dense::cholesky_into(&ws.h, &mut ws.chol) {
+    if !linalg::cholesky_into(&ws.h, &mut ws.chol) {
         return Err(CoreError::NotPositiveDefinite { what: "q_uu + lambda a_inv".into(), t });
     }
     Ok(())
@@ -446,14 +413,14 @@ fn factor_h(ws: &mut CovarianceWorkspace, lambda: f64, t: usize) -> Result<()> {
 
 /// R = Q_ux + Q_uu μπ_x into `ws.diff`.
 fn r_into_diff(ws: &mut CovarianceWorkspace, mu_x: &DMatrix<f64>) {
-    ws.diff.copy_from(&ws.q_ux);
-    dense::gemm_small(1.0, &ws.q_reg, mu_x, 1.0, &mut ws.diff);
+    ws.diff.copy_from(&ws.q.q_ux);
+    linalg::gemm_small(1.0, &ws.q_reg, mu_x, 1.0, &mut ws.diff);
 }
 
 /// Eq. 7's gain K = μπ_x − H⁻¹ R, from `ws.chol` (H) and `ws.diff` (R).
 fn gain_into(ws: &CovarianceWorkspace, mu_x: &DMatrix<f64>, big_k: &mut DMatrix<f64>) {
     big_k.copy_from(&ws.diff);
-    dense::cholesky_solve_in_place(&ws.chol, big_k);
+    linalg::cholesky_solve_in_place(&ws.chol, big_k);
     big_k.neg_mut();
     *big_k += mu_x;
 }
@@ -471,8 +438,8 @@ fn value_update(
     let m = big_k.nrows();
     ws.stacked_left.fill(0.0);
     ws.stacked_right.fill(0.0);
-    ws.w.copy_from(&ws.q_ux);
-    dense::gemm_small(0.5, &ws.q_uu, big_k, 1.0, &mut ws.w);
+    ws.w.copy_from(&ws.q.q_ux);
+    linalg::gemm_small(0.5, &ws.q.q_uu, big_k, 1.0, &mut ws.w);
     big_k.transpose_to(&mut ws.k_t);
     ws.stacked_left.columns_mut(0, m).copy_from(&ws.k_t);
     ws.stacked_right.rows_mut(0, m).copy_from(&ws.w);
@@ -480,11 +447,11 @@ fn value_update(
         ws.diff.copy_from(big_k);
         ws.diff -= &terms.mu_x[t];
         ws.diff.transpose_to(&mut ws.diff_t);
-        dense::gemm_small(0.5 * lambda, &ws.a_inv, &ws.diff, 0.0, &mut ws.a_inv_diff);
+        linalg::gemm_small(0.5 * lambda, &ws.a_inv, &ws.diff, 0.0, &mut ws.a_inv_diff);
         ws.stacked_left.columns_mut(m, m).copy_from(&ws.diff_t);
         ws.stacked_right.rows_mut(m, m).copy_from(&ws.a_inv_diff);
     }
-    dense::gemm_into(1.0, &ws.stacked_left, &ws.stacked_right, 0.0, &mut ws.p);
-    ws.v_xx.copy_from(&ws.q_xx);
-    dense::add_with_transpose(&mut ws.v_xx, &ws.p);
+    linalg::gemm_into(1.0, &ws.stacked_left, &ws.stacked_right, 0.0, &mut ws.p);
+    ws.q.v_xx.copy_from(&ws.q.q_xx);
+    linalg::add_with_transpose(&mut ws.q.v_xx, &ws.p);
 }

@@ -11,8 +11,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::check;
 use crate::error::{CoreError, Result};
-
-use super::dense;
+use crate::linalg;
 
 /// Solves Eq. 8 for A given Q = Q_uu (m×m SPD), M (m×m symmetric PSD) and λ ≥ 0.
 ///
@@ -23,12 +22,7 @@ pub fn solve(q_uu: &DMatrix<f64>, m: &DMatrix<f64>, lambda: f64) -> Result<DMatr
     let dim = q_uu.nrows();
     check::matrix(|| "eq8 q_uu".into(), q_uu, dim, dim)?;
     check::matrix(|| "eq8 m".into(), m, dim, dim)?;
-    if !(lambda.is_finite() && lambda >= 0.0) {
-        return Err(CoreError::InvalidParameter {
-            name: "lambda".into(),
-            reason: format!("must be finite and >= 0, got {lambda}"),
-        });
-    }
+    check::non_negative(|| "lambda".into(), lambda)?;
     check::spd("eq8 q_uu", 0, q_uu)?;
     check::psd("eq8 m", 0, m)?;
     let mut solver = Eq8Solver::new(dim);
@@ -102,10 +96,10 @@ impl Eq8Solver {
 
     /// Factors Q = L Lᵀ; an error names the time step `t` when Q is not positive definite.
     pub fn factor(&mut self, q_uu: &DMatrix<f64>, t: usize) -> Result<()> {
-        if !dense::cholesky_into(q_uu, &mut self.l) {
+        if !linalg::cholesky_into(q_uu, &mut self.l) {
             return Err(CoreError::NotPositiveDefinite { what: "q_uu (Eq. 8)".into(), t });
         }
-        dense::lower_inverse_into(&self.l, &mut self.l_inv);
+        linalg::lower_inverse_into(&self.l, &mut self.l_inv);
         // The previous eigenbasis stays a valid (orthonormal) warm start for a new Q; along a
         // smooth trajectory it is also a good one.
         Ok(())
@@ -127,25 +121,25 @@ impl Eq8Solver {
         a_inv: &mut DMatrix<f64>,
     ) -> Result<()> {
         // C = Lᵀ M L.
-        dense::mul_small_into(m, &self.l, &mut self.tmp);
-        dense::tr_mul_small_into(&self.l, &self.tmp, &mut self.c);
-        dense::symmetrize(&mut self.c);
+        linalg::mul_small_into(m, &self.l, &mut self.tmp);
+        linalg::tr_mul_small_into(&self.l, &self.tmp, &mut self.c);
+        linalg::symmetrize(&mut self.c);
         // Repeated solves (the K/A iterations, neighbouring time steps) see similar C, so C is first
         // rotated into the previous eigenbasis U: UᵀCU is nearly diagonal and Jacobi converges
         // in a sweep or two; the eigenvectors are then U times those of UᵀCU.
         if self.warm {
-            dense::mul_small_into(&self.c, &self.basis, &mut self.tmp);
-            dense::tr_mul_small_into(&self.basis, &self.tmp, &mut self.c);
-            dense::symmetrize(&mut self.c);
+            linalg::mul_small_into(&self.c, &self.basis, &mut self.tmp);
+            linalg::tr_mul_small_into(&self.basis, &self.tmp, &mut self.c);
+            linalg::symmetrize(&mut self.c);
         }
-        if !dense::jacobi_eigen(&mut self.c, &mut self.values, &mut self.w) {
+        if !linalg::jacobi_eigen(&mut self.c, &mut self.values, &mut self.w) {
             return Err(CoreError::NoConvergence {
                 solver: "Eq. 8 eigendecomposition".into(),
                 reason: format!("Jacobi sweeps did not converge at t = {t}"),
             });
         }
         if self.warm {
-            dense::mul_small_into(&self.basis, &self.w, &mut self.vectors);
+            linalg::mul_small_into(&self.basis, &self.w, &mut self.vectors);
         } else {
             self.vectors.copy_from(&self.w);
         }
@@ -170,12 +164,12 @@ impl Eq8Solver {
             }
         }
         // A = L⁻ᵀ V diag(b) Vᵀ L⁻¹ = W diag(b) Wᵀ with W = L⁻ᵀ V.
-        dense::tr_mul_small_into(&self.l_inv, &self.vectors, &mut self.w);
-        dense::scaled_outer_into(&self.w, &self.b, a);
+        linalg::tr_mul_small_into(&self.l_inv, &self.vectors, &mut self.w);
+        linalg::scaled_outer_into(&self.w, &self.b, a);
         // A⁻¹ = L V diag(1/b) Vᵀ Lᵀ.
-        dense::mul_small_into(&self.l, &self.vectors, &mut self.w);
+        linalg::mul_small_into(&self.l, &self.vectors, &mut self.w);
         self.b.apply(|b| *b = 1.0 / *b);
-        dense::scaled_outer_into(&self.w, &self.b, a_inv);
+        linalg::scaled_outer_into(&self.w, &self.b, a_inv);
         Ok(())
     }
 }
@@ -185,7 +179,7 @@ mod tests {
     use super::*;
 
     fn spd(n: usize, seed: u64, shift: f64) -> DMatrix<f64> {
-        crate::trajopt::dense::tests::random_spd(n, seed.wrapping_add(17), shift)
+        crate::linalg::test_matrices::random_spd(n, seed.wrapping_add(17), shift)
     }
 
     #[test]

@@ -49,8 +49,8 @@ pub struct TrajOptReport {
     pub merit_before: f64,
     /// See `merit_before`.
     pub merit_after: f64,
-    /// The Levenberg–Marquardt μ the mean pass finally used (0 when none was needed).
-    pub mean_pass_mu: f64,
+    /// The Levenberg–Marquardt ν the mean pass finally used (0 when none was needed).
+    pub mean_pass_damping: f64,
     /// Whole covariance passes run.
     pub covariance_outer_iterations: usize,
     /// The most K/A iterations any time step used in the last covariance pass.
@@ -112,25 +112,26 @@ pub fn optimize_iteration(
     });
     let merit = Merit { cost, q, factors: &factors, policy: source.map(|s| (s, lambda)) };
     // When no α improves the Lagrangian, the local model's step is too long or its feedback
-    // too stiff: the mean pass is retried with a growing Levenberg–Marquardt μ, as iLQG does.
-    let mut retry_mu = 1e-3 * mean_control_curvature(&quad);
-    let (mut mu_start, mut retries, mut trials) = (0.0, 0, 0);
-    let (pass, mean_pass_mu, mut step) = loop {
+    // too stiff: the mean pass is retried with a growing Levenberg–Marquardt ν, as iLQG does.
+    let mut retry_damping = 1e-3 * mean_control_curvature(&quad);
+    let (mut damping_start, mut retries, mut trials) = (0.0, 0, 0);
+    let (pass, mean_pass_damping, mut step) = loop {
         let clock = Instant::now();
-        let (pass, mu) = regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, mu_start)?;
+        let (pass, damping) =
+            regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, damping_start)?;
         timings.mean_pass += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
         let step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
         timings.line_search += clock.elapsed().as_secs_f64();
         trials += step.trials;
-        retry_mu = retry_mu.max(10.0 * mu);
-        let exhausted =
-            retries == params.line_search_retries || !(retry_mu > 0.0 && retry_mu <= params.mu_max);
+        retry_damping = retry_damping.max(10.0 * damping);
+        let exhausted = retries == params.line_search_retries
+            || !(retry_damping > 0.0 && retry_damping <= params.damping_max);
         if step.alpha > 0.0 || exhausted {
-            break (pass, mu, step);
+            break (pass, damping, step);
         }
-        mu_start = retry_mu;
-        retry_mu *= 10.0;
+        damping_start = retry_damping;
+        retry_damping *= 10.0;
         retries += 1;
     };
     step.trials = trials;
@@ -184,7 +185,7 @@ pub fn optimize_iteration(
         line_search_trials: step.trials,
         merit_before: step.merit_before,
         merit_after: step.merit_after,
-        mean_pass_mu,
+        mean_pass_damping,
         covariance_outer_iterations: cov.outer_iterations,
         covariance_max_inner_iterations: cov.max_inner_iterations,
         covariance_last_change: cov.last_change,
@@ -242,35 +243,31 @@ pub fn max_entropy_distribution(
     })
 }
 
-/// The mean pass with μ = 0 first, then μ_init, μ_init·factor, … up to μ_max.
+/// The mean pass with the damping ν = `damping_start`, grown along
+/// [`TrajOptParams::next_damping`]'s schedule until H + νI is positive definite.
 fn regularized_mean_pass(
     lin: &crate::linear_dynamics::LinearDynamics,
     quad: &crate::quadratic_cost::QuadraticCost,
     q: &TrajectoryDistribution,
     pull: Option<&PolicyPull<'_>>,
     params: &TrajOptParams,
-    mu_start: f64,
+    damping_start: f64,
 ) -> Result<(MeanPass, f64)> {
     let mut ws = MeanPassWorkspace::new(q.state_dim(), q.action_dim());
-    let mut mu = mu_start;
+    let mut damping = damping_start;
     loop {
-        match mean_pass(lin, quad, q.x_hat(), q.u_hat(), pull, mu, &mut ws) {
-            Ok(pass) => return Ok((pass, mu)),
-            Err(failure) if mu >= params.mu_max => {
-                return Err(CoreError::IndefiniteQuu { t: failure.t, mu_max: params.mu_max });
-            }
-            Err(_) => {
-                mu = if mu == 0.0 {
-                    params.mu_init
-                } else {
-                    (mu * params.mu_factor).min(params.mu_max)
-                }
+        match mean_pass(lin, quad, q.x_hat(), q.u_hat(), pull, damping, &mut ws) {
+            Ok(pass) => return Ok((pass, damping)),
+            Err(failure) => {
+                damping = params
+                    .next_damping(damping)
+                    .ok_or(CoreError::IndefiniteQuu { t: failure.t, mu_max: params.damping_max })?;
             }
         }
     }
 }
 
-/// The mean of the diagonal of ℓ_uu over every time step: the scale of the retry μ.
+/// The mean of the diagonal of ℓ_uu over every time step: the scale of the retry ν.
 fn mean_control_curvature(quad: &crate::quadratic_cost::QuadraticCost) -> f64 {
     let terms = quad.terms();
     let (sum, count) = terms.iter().fold((0.0, 0usize), |(s, c), d| {
@@ -310,11 +307,8 @@ fn check_policy(
         });
     }
     crate::check::count("lambda", lambda, horizon)?;
-    if let Some((t, l)) = lambda.iter().enumerate().find(|(_, l)| !(l.is_finite() && **l >= 0.0)) {
-        return Err(CoreError::InvalidParameter {
-            name: format!("lambda[{t}]"),
-            reason: format!("must be finite and >= 0, got {l}"),
-        });
+    for (t, &l) in lambda.iter().enumerate() {
+        crate::check::non_negative(|| format!("lambda[{t}]"), l)?;
     }
     Ok(())
 }

@@ -15,11 +15,11 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{CoreError, Result};
+use crate::linalg;
 use crate::linear_dynamics::LinearDynamics;
 use crate::quadratic_cost::QuadraticCost;
 use crate::trajectory::TrajectoryDistribution;
 
-use super::dense;
 use super::policy_terms::PolicyTerms;
 
 /// L(q) and its parts.
@@ -54,13 +54,13 @@ impl CovarianceFactors {
         let mut a_inv = Vec::with_capacity(a_cov.len());
         let mut log_det_a = Vec::with_capacity(a_cov.len());
         for (t, a) in a_cov.iter().enumerate() {
-            if !dense::cholesky_into(a, &mut l) {
+            if !linalg::cholesky_into(a, &mut l) {
                 return Err(CoreError::NotPositiveDefinite { what: "a_cov".into(), t });
             }
             let mut inv = DMatrix::zeros(m, m);
-            dense::cholesky_inverse_into(&l, &mut inv);
+            linalg::cholesky_inverse_into(&l, &mut inv);
             a_inv.push(inv);
-            log_det_a.push(dense::cholesky_log_det(&l));
+            log_det_a.push(linalg::cholesky_log_det(&l));
         }
         Ok(Self { a_inv, log_det_a })
     }
@@ -80,7 +80,7 @@ pub fn kl_step(
     let delta = u_hat - &terms.mu[t];
     let diff = big_k - &terms.mu_x[t];
     let big_m = &terms.sigma + &delta * delta.transpose() + &diff * s * diff.transpose();
-    0.5 * (dense::trace_of_product(a_inv, &big_m) - m as f64 + log_det_a - terms.log_det_sigma)
+    0.5 * (linalg::trace_of_product(a_inv, &big_m) - m as f64 + log_det_a - terms.log_det_sigma)
 }
 
 /// Computes L(q) with the cost expanded at q's nominal (`quad`) and the policy terms at q's
@@ -114,7 +114,7 @@ pub fn lagrangian_with(
         // tr(Σ ℓ'') = tr(S l_xx) + 2 tr(l_ux S Kᵀ) + tr((K S Kᵀ + A) l_uu).
         let ks = big_k * s;
         let kskt = &ks * big_k.transpose();
-        let trace = dense::trace_of_product(s, &l.l_xx)
+        let trace = linalg::trace_of_product(s, &l.l_xx)
             + 2.0 * l.l_ux.dot(&ks)
             + kskt.dot(&l.l_uu)
             + a.dot(&l.l_uu);
@@ -192,7 +192,7 @@ pub fn gradients(
             + big_k.transpose() * &q_uu * big_k
             + diff.transpose() * a_inv * &diff * lam)
             * 0.5;
-        dense::symmetrize(&mut l_s);
+        linalg::symmetrize(&mut l_s);
         l_s_next.copy_from(&l_s);
         out.push(CovarianceGradients { l_a, l_k, l_s });
     }

@@ -16,7 +16,7 @@
 
 use nalgebra::DVector;
 
-use crate::cost::Cost;
+use crate::cost::{Cost, trajectory_cost};
 use crate::dynamics::Dynamics;
 use crate::error::{CoreError, Result};
 use crate::sampling::rollout;
@@ -67,7 +67,7 @@ impl Merit<'_> {
         terms: Option<&PolicyTerms>,
         jacobian_from: Option<&PolicyTerms>,
     ) -> Result<f64> {
-        let mut total: f64 = (0..x.len()).map(|t| self.cost.value(t, &x[t], &u[t])).sum();
+        let mut total = trajectory_cost(self.cost, x, u);
         if let Some((source, lambda)) = &self.policy {
             let owned;
             let terms = match terms {

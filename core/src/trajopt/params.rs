@@ -31,29 +31,29 @@ pub struct TrajOptParams {
     /// The dynamics noise F_t = `noise_variance` · I of the local model (state units², per
     /// step). It keeps S_t from collapsing where the feedback contracts the state. Default 1e-6.
     pub noise_variance: f64,
-    /// The first Levenberg–Marquardt regularization μ tried on H = Q_uu + λA⁻¹ when it is not
-    /// positive definite (cost units per action unit²); the mean pass starts at μ = 0.
+    /// The first Levenberg–Marquardt regularization ν tried on H = Q_uu + λA⁻¹ when it is not
+    /// positive definite (cost units per action unit²); the mean pass starts at ν = 0.
     /// Default 1e-6.
-    pub mu_init: f64,
-    /// The largest μ: beyond it the iteration fails with [`CoreError::IndefiniteQuu`] naming
+    pub damping_init: f64,
+    /// The largest ν: beyond it the iteration fails with [`CoreError::IndefiniteQuu`] naming
     /// the time step. Default 1e10.
-    pub mu_max: f64,
-    /// μ grows by this factor (> 1) after each failure. Default 10.
-    pub mu_factor: f64,
+    pub damping_max: f64,
+    /// ν grows by this factor (> 1) after each failure. Default 10.
+    pub damping_factor: f64,
     /// The step sizes α of the line search on the Lagrangian, tried in order, each in (0, 1].
     /// If none improves the Lagrangian, the nominal is kept (α = 0). Default 1, 1/2, …, 1/1024.
     pub alphas: Vec<f64>,
     /// Levenberg–Marquardt retries of the mean pass when no α improves the Lagrangian: each
-    /// retry adds μ·I to H = Q_uu + λA⁻¹, starting at 10⁻³ times the mean diagonal of the
+    /// retry adds ν·I to H = Q_uu + λA⁻¹, starting at 10⁻³ times the mean diagonal of the
     /// cost's ℓ_uu and growing ×10, which shortens the step and softens the feedback where the
     /// local model is poor (a nominal at a kink of the dynamics, or a step far outside the
     /// model's validity). 0 keeps the nominal at the first failed line search. Default 6.
     pub line_search_retries: usize,
     /// K/A iterations per time step in the covariance pass (Eq. 7 then Eq. 8), at most.
     /// Default 5.
-    pub inner_iterations: usize,
+    pub k_a_iterations: usize,
     /// The inner loop stops when K_t and A_t change by less than this (max-abs). Default 1e-9.
-    pub inner_tolerance: f64,
+    pub k_a_tolerance: f64,
     /// Whole covariance passes (S_t forward, then K_t, A_t backward), at most. Default 2.
     pub outer_iterations: usize,
     /// The passes stop when S_t and A_t change by less than this (max-abs). Default 1e-8.
@@ -69,13 +69,13 @@ impl Default for TrajOptParams {
             policy_terms: PolicyTermsMode::Laplace,
             fd: FdParams::default(),
             noise_variance: 1e-6,
-            mu_init: 1e-6,
-            mu_max: 1e10,
-            mu_factor: 10.0,
+            damping_init: 1e-6,
+            damping_max: 1e10,
+            damping_factor: 10.0,
             alphas: (0..=10).map(|i| 0.5f64.powi(i)).collect(),
             line_search_retries: 6,
-            inner_iterations: 5,
-            inner_tolerance: 1e-9,
+            k_a_iterations: 5,
+            k_a_tolerance: 1e-9,
             outer_iterations: 2,
             outer_tolerance: 1e-8,
             sigma_floor: 1e-6,
@@ -84,6 +84,18 @@ impl Default for TrajOptParams {
 }
 
 impl TrajOptParams {
+    /// The Levenberg–Marquardt damping to try after `damping` failed: `damping_init` after 0,
+    /// then ×`damping_factor` up to `damping_max`; `None` once `damping_max` itself failed.
+    pub fn next_damping(&self, damping: f64) -> Option<f64> {
+        if damping >= self.damping_max {
+            None
+        } else if damping == 0.0 {
+            Some(self.damping_init)
+        } else {
+            Some((damping * self.damping_factor).min(self.damping_max))
+        }
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, reason: String| {
@@ -99,28 +111,26 @@ impl TrajOptParams {
                 format!("must be finite and >= 0, got {}", self.noise_variance),
             );
         }
-        if !(self.mu_init.is_finite() && self.mu_init > 0.0) {
-            return bad("mu_init", format!("must be finite and > 0, got {}", self.mu_init));
+        if !(self.damping_init.is_finite() && self.damping_init > 0.0) {
+            return bad(
+                "damping_init",
+                format!("must be finite and > 0, got {}", self.damping_init),
+            );
         }
-        if !(self.mu_max.is_finite() && self.mu_max >= self.mu_init) {
-            return bad("mu_max", format!("must be finite and >= mu_init, got {}", self.mu_max));
-        }
-        if !(self.mu_factor.is_finite() && self.mu_factor > 1.0) {
-            return bad("mu_factor", format!("must be > 1, got {}", self.mu_factor));
-        }
+        check_damping_growth("traj_opt", self.damping_init, self.damping_max, self.damping_factor)?;
         if self.alphas.is_empty() || self.alphas.iter().any(|a| !(*a > 0.0 && *a <= 1.0)) {
             return bad("alphas", "must be a non-empty list of values in (0, 1]".into());
         }
-        if self.inner_iterations == 0 {
-            return bad("inner_iterations", "must be at least 1".into());
+        if self.k_a_iterations == 0 {
+            return bad("k_a_iterations", "must be at least 1".into());
         }
         if self.outer_iterations == 0 {
             return bad("outer_iterations", "must be at least 1".into());
         }
-        if !non_negative(self.inner_tolerance) {
+        if !non_negative(self.k_a_tolerance) {
             return bad(
-                "inner_tolerance",
-                format!("must be finite and >= 0, got {}", self.inner_tolerance),
+                "k_a_tolerance",
+                format!("must be finite and >= 0, got {}", self.k_a_tolerance),
             );
         }
         if !non_negative(self.outer_tolerance) {
@@ -134,4 +144,20 @@ impl TrajOptParams {
         }
         self.fd.validate()
     }
+}
+
+/// Checks the growth of a Levenberg–Marquardt damping schedule (the trajectory optimization's
+/// and iLQG's): `max` finite and ≥ `init`, `factor` finite and > 1. Errors name
+/// `{prefix}.damping_max` or `{prefix}.damping_factor`.
+pub(crate) fn check_damping_growth(prefix: &str, init: f64, max: f64, factor: f64) -> Result<()> {
+    let bad = |name: &str, reason: String| {
+        Err(CoreError::InvalidParameter { name: format!("{prefix}.{name}"), reason })
+    };
+    if !(max.is_finite() && max >= init) {
+        return bad("damping_max", format!("must be finite and >= damping_init, got {max}"));
+    }
+    if !(factor.is_finite() && factor > 1.0) {
+        return bad("damping_factor", format!("must be > 1, got {factor}"));
+    }
+    Ok(())
 }

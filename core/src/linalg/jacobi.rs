@@ -1,8 +1,9 @@
-//! Symmetric eigendecomposition by Jacobi rotations, for the m×m matrices of Eq. 8.
+//! Symmetric eigendecomposition by Jacobi rotations, for small matrices such as the m×m ones
+//! of Eq. 8.
 
 use nalgebra::{DMatrix, DVector};
 
-use super::dense::{dim, with_dim};
+use super::specialize::{dim, with_dim};
 
 /// |θ| above which a Jacobi rotation's square roots round away (θ² + 1 = θ² for θ > 2²⁷).
 const TINY_ROTATION_THETA: f64 = 134_217_728.0;
@@ -39,7 +40,7 @@ fn round_robin_pair(round: usize, k: usize, np: usize) -> (usize, usize) {
 ///
 /// Jacobi is used instead of a QR-based solver because it reaches full relative accuracy on
 /// the small matrices of Eq. 8, runs without allocating, and needs fewer sweeps the closer the
-/// input is to diagonal (a warm start, see [`super::eq8::Eq8Solver`]). Returns
+/// input is to diagonal (a warm start, see [`crate::trajopt::eq8::Eq8Solver`]). Returns
 /// `false` if the sweeps did not reduce the off-diagonal mass to roundoff (not expected for
 /// finite input).
 ///
@@ -224,10 +225,10 @@ fn rotate<const N: usize>(a: &mut [f64], v: &mut [f64], n: usize, rotation: &Rot
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::trajopt::dense::scaled_outer_into;
+    use crate::linalg::scaled_outer_into;
 
     fn spd(n: usize, seed: u64) -> DMatrix<f64> {
-        crate::trajopt::dense::tests::random_spd(n, seed, 0.1)
+        crate::linalg::test_matrices::random_spd(n, seed, 0.1)
     }
 
     #[test]
