@@ -4,6 +4,7 @@
 //! |---|---|
 //! | `params.rs` | [`FitParams`], [`FitReport`] |
 //! | `data.rs` | [`FitData`], [`FitGroup`]: samples, targets K_t x_ti + k_t, weights λ_t A_t⁻¹ |
+//! | `mirror.rs` | the training set in the network's frame for a mirrored policy |
 //! | `objective.rs` | the chunked weighted least-squares loss and gradient (rayon, deterministic) |
 //! | `output.rs` | the output layer fused with the weighted residuals and their backward pass |
 //! | `sigma.rs` | [`closed_form_sigma`], the optimal diagonal Σπ |
@@ -12,6 +13,7 @@
 //! on `Vec<f64>`; docs/perf/fit.md records why and how fast), then sets Σπ in closed form.
 
 mod data;
+mod mirror;
 mod objective;
 mod output;
 mod params;
@@ -55,7 +57,7 @@ pub fn fit_policy(
     if params.refit_normalization {
         work.refit_normalization(&data.states)?;
     }
-    let mirrored = network_data(&work, data)?;
+    let mirrored = in_network_frame(&work, data)?;
     let network = mirrored.as_ref().unwrap_or(data);
     let (lambdas, unweighted_fallback) = network.effective_lambdas();
     let objective = Objective::new(&work, network, &lambdas, params.l2);
@@ -112,7 +114,7 @@ pub fn fit_policy(
 /// the quantity [`FitReport::loss_after`] reports. For tests and diagnostics.
 pub fn fit_loss(policy: &GaussianMlpPolicy, data: &FitData, l2: f64) -> Result<f64> {
     check_shapes(policy, data)?;
-    let mirrored = network_data(policy, data)?;
+    let mirrored = in_network_frame(policy, data)?;
     let data = mirrored.as_ref().unwrap_or(data);
     let (lambdas, _) = data.effective_lambdas();
     let objective = Objective::new(policy, data, &lambdas, l2);
@@ -122,7 +124,7 @@ pub fn fit_loss(policy: &GaussianMlpPolicy, data: &FitData, l2: f64) -> Result<f
 /// The gradient ∂L/∂θ (layout of [`GaussianMlpPolicy::params`]) of [`fit_loss`].
 pub fn fit_gradient(policy: &GaussianMlpPolicy, data: &FitData, l2: f64) -> Result<Vec<f64>> {
     check_shapes(policy, data)?;
-    let mirrored = network_data(policy, data)?;
+    let mirrored = in_network_frame(policy, data)?;
     let data = mirrored.as_ref().unwrap_or(data);
     let (lambdas, _) = data.effective_lambdas();
     let objective = Objective::new(policy, data, &lambdas, l2);
@@ -131,8 +133,8 @@ pub fn fit_gradient(policy: &GaussianMlpPolicy, data: &FitData, l2: f64) -> Resu
 
 /// The data in the network's frame when the policy has a mirror (see `policy/mirror.rs`); the
 /// objective and its gradient are then computed on it.
-fn network_data(policy: &GaussianMlpPolicy, data: &FitData) -> Result<Option<FitData>> {
-    policy.mirror().map(|m| m.network_data(data)).transpose()
+fn in_network_frame(policy: &GaussianMlpPolicy, data: &FitData) -> Result<Option<FitData>> {
+    policy.mirror().map(|m| mirror::network_data(m, data)).transpose()
 }
 
 fn check_shapes(policy: &GaussianMlpPolicy, data: &FitData) -> Result<()> {

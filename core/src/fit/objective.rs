@@ -179,7 +179,7 @@ impl Objective {
             weights: &self.weights,
             inv_n: self.inv_n,
         };
-        let last = &policy.layers[policy.layers.len() - 1];
+        let last = policy.output_layer();
         let offset = out.grad.len() - last.weight.len() - last.bias.len();
         let (grad_w, grad_b) = out.grad[offset..].split_at_mut(last.weight.len());
         out.loss = output_pass(output, &chunk_ref, pass.last_hidden(), grad_w, grad_b);

@@ -51,7 +51,7 @@ pub(crate) struct OutputLayer {
 impl OutputLayer {
     /// The last layer of `policy`.
     pub(crate) fn new(policy: &GaussianMlpPolicy) -> Self {
-        let last = &policy.layers[policy.layers.len() - 1];
+        let last = policy.output_layer();
         let (m, h) = last.weight.shape();
         let mp = padded(m);
         let mut w_cols = vec![0.0; h * mp];
@@ -116,157 +116,132 @@ pub(crate) fn output_pass(
     grad_b: &mut [f64],
 ) -> f64 {
     let mp = layer.mp;
-    let mut op = Fused {
-        layer,
-        chunk,
-        hidden,
-        g_rows: vec![0.0; layer.h * layer.m],
-        g_bias: vec![0.0; mp],
-        scratch: vec![0.0; 5 * mp],
-        loss: 0.0,
-    };
-    op = if mp == LANES {
-        pulp::Arch::new().dispatch(OneVector(op)).0
+    let (g_rows, g_bias, loss) = if mp == LANES {
+        pulp::Arch::new().dispatch(Fused::new(layer, chunk, hidden, [[0.0; LANES]; 1])).sums()
     } else {
-        pulp::Arch::new().dispatch(op)
+        let zero = vec![[0.0; LANES]; mp / LANES];
+        pulp::Arch::new().dispatch(Fused::new(layer, chunk, hidden, zero)).sums()
     };
     let m = layer.m;
     for (k, g) in grad_w.chunks_exact_mut(m).enumerate().take(layer.h) {
         for (i, g) in g.iter_mut().enumerate() {
-            *g = op.g_rows[i * layer.h + k];
+            *g = g_rows[i * layer.h + k];
         }
     }
-    grad_b[..m].copy_from_slice(&op.g_bias[..m]);
-    op.loss
+    grad_b[..m].copy_from_slice(&g_bias[..m]);
+    loss
 }
 
+/// The per-sample vectors of the fused loop (r, d and the running sums of ∂/∂b and the loss):
+/// m padded, as `mp / LANES` vectors of [`LANES`]. For m ≤ [`LANES`] (the policies of this
+/// project have m ≤ 6) it is one fixed array, which the compiler keeps in one register; for a
+/// wider output it is sized at run time.
+trait Vectors: AsRef<[[f64; LANES]]> + AsMut<[[f64; LANES]]> + Clone {}
+
+impl Vectors for [[f64; LANES]; 1] {}
+
+impl Vectors for Vec<[f64; LANES]> {}
+
 /// The fused loop's state; it is returned by the dispatched operation with the sums filled.
-struct Fused<'a, 'b> {
+struct Fused<'a, 'b, V> {
     layer: &'a OutputLayer,
     chunk: &'a ChunkRef<'b>,
     hidden: LastHidden<'a>,
     /// ∂/∂W by rows: row i (∂/∂W_{i,·}, H entries) at `[i*h .. (i+1)*h]`.
     g_rows: Vec<f64>,
     /// ∂/∂b, padded.
-    g_bias: Vec<f64>,
-    /// μ, r, W_g r and d of the current sample and the loss per lane, `mp` each.
-    scratch: Vec<f64>,
-    loss: f64,
+    g_bias: V,
+    /// ½ Σ_j r_jᵀ W_g r_j per lane.
+    loss: V,
 }
 
-impl<'a, 'b> pulp::WithSimd for Fused<'a, 'b> {
-    type Output = Fused<'a, 'b>;
+impl<'a, 'b, V: Vectors> Fused<'a, 'b, V> {
+    fn new(
+        layer: &'a OutputLayer,
+        chunk: &'a ChunkRef<'b>,
+        hidden: LastHidden<'a>,
+        zero: V,
+    ) -> Self {
+        let g_rows = vec![0.0; layer.h * layer.m];
+        Self { layer, chunk, hidden, g_rows, g_bias: zero.clone(), loss: zero }
+    }
+
+    /// ∂/∂W by rows, ∂/∂b padded, and the chunk's loss ½ Σ_j r_jᵀ W_g r_j / N.
+    fn sums(self) -> (Vec<f64>, Vec<f64>, f64) {
+        let loss = 0.5 * self.loss.as_ref().as_flattened().iter().sum::<f64>() * self.chunk.inv_n;
+        (self.g_rows, self.g_bias.as_ref().as_flattened().to_vec(), loss)
+    }
+}
+
+impl<'a, 'b, V: Vectors> pulp::WithSimd for Fused<'a, 'b, V> {
+    type Output = Fused<'a, 'b, V>;
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(mut self, _simd: S) -> Self::Output {
         let (layer, chunk) = (self.layer, self.chunk);
-        let (m, mp, h) = (layer.m, layer.mp, layer.h);
-        let (mu, rest) = self.scratch.split_at_mut(mp);
-        let (r, rest) = rest.split_at_mut(mp);
-        let (wr, rest) = rest.split_at_mut(mp);
-        let (d, loss) = rest.split_at_mut(mp);
-        loss.fill(0.0);
-        let zero = vec![0.0; mp];
+        let (m, h) = (layer.m, layer.h);
+        let vectors = self.loss.as_ref().len();
+        // Column k of W, vector v, at `[k * vectors + v]`; the same for every W_g.
+        let (w_cols, _) = layer.w_cols.as_chunks::<LANES>();
+        let (bias, _) = layer.bias.as_chunks::<LANES>();
+        let (targets, _) = chunk.target.as_chunks::<LANES>();
+        let weights: Vec<&[[f64; LANES]]> =
+            chunk.weights.iter().map(|w| w.as_chunks::<LANES>().0).collect();
+        let (mut r, mut d) = (self.loss.clone(), self.loss.clone());
         let samples = self
             .hidden
             .act
             .chunks_exact(h)
             .zip(self.hidden.slope.chunks_exact(h))
             .zip(self.hidden.delta.chunks_exact_mut(h))
-            .zip(chunk.target.chunks_exact(mp))
+            .zip(targets.chunks_exact(vectors))
             .zip(chunk.group);
         for ((((a, s), delta), y), &g) in samples {
-            // μ = W a + b, by columns of W.
-            mat_vec(mu, &layer.bias, &layer.w_cols, a);
-            for ((r, &y), &mu) in r.iter_mut().zip(y).zip(mu.iter()) {
-                *r = y - mu;
-            }
-            // W_g r by columns of W_g; its padding rows are 0.
-            mat_vec(wr, &zero, &chunk.weights[g], &r[..m]);
-            for (((loss, &r), &wr), d) in
-                loss.iter_mut().zip(r.iter()).zip(wr.iter()).zip(d.iter_mut())
-            {
-                *loss = r.mul_add(wr, *loss);
-                *d = -wr * chunk.inv_n;
-            }
-            for (gb, &d) in self.g_bias.iter_mut().zip(d.iter()) {
-                *gb += d;
-            }
-            rank_one_update(&mut self.g_rows, &d[..m], a);
-            hidden_delta(layer, &d[..m], s, delta);
-        }
-        self.loss = 0.5 * loss.iter().sum::<f64>() * chunk.inv_n;
-        self
-    }
-}
-
-/// The fused loop for m ≤ [`LANES`] (the policies of this project have m ≤ 6): every
-/// per-sample vector of outputs is one array, which the compiler keeps in one register.
-struct OneVector<'a, 'b>(Fused<'a, 'b>);
-
-impl<'a, 'b> pulp::WithSimd for OneVector<'a, 'b> {
-    type Output = OneVector<'a, 'b>;
-
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(mut self, _simd: S) -> Self::Output {
-        let op = &mut self.0;
-        let (layer, chunk) = (op.layer, op.chunk);
-        let (m, h) = (layer.m, layer.h);
-        let (w_cols, _) = layer.w_cols.as_chunks::<LANES>();
-        let (w_quads, w_rest) = w_cols.as_chunks::<4>();
-        let (bias, _) = layer.bias.as_chunks::<LANES>();
-        let bias = bias[0];
-        let (targets, _) = chunk.target.as_chunks::<LANES>();
-        let weights: Vec<&[[f64; LANES]]> =
-            chunk.weights.iter().map(|w| w.as_chunks::<LANES>().0).collect();
-        let (mut g_bias, mut loss) = ([0.0; LANES], [0.0; LANES]);
-        let samples = op
-            .hidden
-            .act
-            .chunks_exact(h)
-            .zip(op.hidden.slope.chunks_exact(h))
-            .zip(op.hidden.delta.chunks_exact_mut(h))
-            .zip(targets)
-            .zip(chunk.group);
-        for ((((a, s), delta), y), &g) in samples {
-            // μ = W a + b: four partial sums (columns k mod 4), so that four multiply–add
-            // chains run side by side.
             let (a_quads, a_rest) = a.as_chunks::<4>();
-            let mut t = [[0.0; LANES]; 4];
-            for (a4, w4) in a_quads.iter().zip(w_quads) {
-                for p in 0..4 {
-                    for l in 0..LANES {
-                        t[p][l] = w4[p][l].mul_add(a4[p], t[p][l]);
+            for (v, r_v) in r.as_mut().iter_mut().enumerate() {
+                // r = y − (W a + b): four partial sums of W a (columns k mod 4), so that four
+                // multiply–add chains run side by side.
+                let mut t = [[0.0; LANES]; 4];
+                for (q, a4) in a_quads.iter().enumerate() {
+                    for p in 0..4 {
+                        let w_k = &w_cols[(4 * q + p) * vectors + v];
+                        for l in 0..LANES {
+                            t[p][l] = w_k[l].mul_add(a4[p], t[p][l]);
+                        }
                     }
                 }
-            }
-            for (&a_k, w_k) in a_rest.iter().zip(w_rest) {
-                for l in 0..LANES {
-                    t[0][l] = w_k[l].mul_add(a_k, t[0][l]);
+                for (j, &a_k) in a_rest.iter().enumerate() {
+                    let w_k = &w_cols[(4 * a_quads.len() + j) * vectors + v];
+                    for l in 0..LANES {
+                        t[0][l] = w_k[l].mul_add(a_k, t[0][l]);
+                    }
                 }
-            }
-            let mut r = [0.0; LANES];
-            for l in 0..LANES {
-                r[l] = y[l] - (bias[l] + ((t[0][l] + t[1][l]) + (t[2][l] + t[3][l])));
+                for l in 0..LANES {
+                    r_v[l] = y[v][l] - (bias[v][l] + ((t[0][l] + t[1][l]) + (t[2][l] + t[3][l])));
+                }
             }
             // W_g r by columns of W_g (its padding rows are 0), the loss and d.
-            let mut wr = [0.0; LANES];
-            for (w_k, &r_k) in weights[g].iter().zip(&r[..m]) {
+            let r_all = r.as_ref();
+            let residual = &r_all.as_flattened()[..m];
+            let sums = self.loss.as_mut().iter_mut().zip(self.g_bias.as_mut());
+            for (v, ((loss, g_bias), d_v)) in sums.zip(d.as_mut()).enumerate() {
+                let mut wr = [0.0; LANES];
+                for (k, &r_k) in residual.iter().enumerate() {
+                    let w_k = &weights[g][k * vectors + v];
+                    for l in 0..LANES {
+                        wr[l] = w_k[l].mul_add(r_k, wr[l]);
+                    }
+                }
                 for l in 0..LANES {
-                    wr[l] = w_k[l].mul_add(r_k, wr[l]);
+                    loss[l] = r_all[v][l].mul_add(wr[l], loss[l]);
+                    d_v[l] = -wr[l] * chunk.inv_n;
+                    g_bias[l] += d_v[l];
                 }
             }
-            let mut d = [0.0; LANES];
-            for l in 0..LANES {
-                loss[l] = r[l].mul_add(wr[l], loss[l]);
-                d[l] = -wr[l] * chunk.inv_n;
-                g_bias[l] += d[l];
-            }
-            rank_one_update(&mut op.g_rows, &d[..m], a);
-            hidden_delta(layer, &d[..m], s, delta);
+            let d_all = &d.as_ref().as_flattened()[..m];
+            rank_one_update(&mut self.g_rows, d_all, a);
+            hidden_delta(layer, d_all, s, delta);
         }
-        op.g_bias[..LANES].copy_from_slice(&g_bias);
-        op.loss = 0.5 * loss.iter().sum::<f64>() * chunk.inv_n;
         self
     }
 }
@@ -296,44 +271,6 @@ fn hidden_delta(layer: &OutputLayer, d: &[f64], s: &[f64], delta: &mut [f64]) {
             acc = w_i.mul_add(d_i, acc);
         }
         *out = acc * s;
-    }
-}
-
-/// y ← b + Σ_k x_k w_k, with the columns w_k (padded length) stored one after another.
-///
-/// Per vector of [`LANES`] the sum is kept in four local arrays (columns k mod 4, added at the
-/// end), so that it stays in registers and four multiply–add chains run side by side instead
-/// of one chain as long as the number of columns.
-#[inline(always)]
-fn mat_vec(y: &mut [f64], b: &[f64], w: &[f64], x: &[f64]) {
-    let mp = y.len();
-    let (y, _) = y.as_chunks_mut::<LANES>();
-    let (b, _) = b.as_chunks::<LANES>();
-    for (v, (y, b)) in y.iter_mut().zip(b).enumerate() {
-        let column = |k: usize| -> [f64; LANES] {
-            let mut c = [0.0; LANES];
-            c.copy_from_slice(&w[k * mp + v * LANES..k * mp + (v + 1) * LANES]);
-            c
-        };
-        let mut t = [[0.0; LANES]; 4];
-        let quads = x.len() / 4;
-        for q in 0..quads {
-            for (p, t) in t.iter_mut().enumerate() {
-                let (k, w_k) = (4 * q + p, column(4 * q + p));
-                for l in 0..LANES {
-                    t[l] = w_k[l].mul_add(x[k], t[l]);
-                }
-            }
-        }
-        for (k, &x_k) in x.iter().enumerate().skip(4 * quads) {
-            let w_k = column(k);
-            for l in 0..LANES {
-                t[0][l] = w_k[l].mul_add(x_k, t[0][l]);
-            }
-        }
-        for l in 0..LANES {
-            y[l] = b[l] + ((t[0][l] + t[1][l]) + (t[2][l] + t[3][l]));
-        }
     }
 }
 

@@ -11,13 +11,12 @@
 //!
 //! and the fit's squared error (y − P_a o)ᵀ A⁻¹ (y − P_a o) equals (P_a y − o)ᵀ (P_a A⁻¹ P_a)
 //! (P_a y − o): fitting the network to the mirrored samples, targets and weights is exact
-//! ([`Mirror::network_data`]). Σπ stays diagonal in the state's own frame.
+//! (`fit::network_data`). Σπ stays diagonal in the state's own frame.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{CoreError, Result};
-use crate::fit::{FitData, FitGroup};
 
 /// The state entry that selects the frame and the two permutations (see the module docs).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -92,32 +91,6 @@ impl Mirror {
             }
         }
         out
-    }
-
-    /// The fit data in the network's frame: a mirrored sample's state and target are permuted,
-    /// and it is weighted by its group's A⁻¹ permuted, P_a A⁻¹ P_a (a new group after the
-    /// original ones, with the same λ). The objective of the network on this data equals that
-    /// of the policy on `data`.
-    pub fn network_data(&self, data: &FitData) -> Result<FitData> {
-        let groups = data.groups();
-        let mut all = groups.to_vec();
-        all.extend(groups.iter().map(|g| FitGroup {
-            lambda: g.lambda,
-            a_inv: DMatrix::from_fn(g.a_inv.nrows(), g.a_inv.ncols(), |i, k| {
-                g.a_inv[(self.action[i], self.action[k])]
-            }),
-        }));
-        let mut targets = data.targets().clone();
-        let mut group_of_sample = data.group_of_sample().to_vec();
-        for (r, row) in data.states().row_iter().enumerate() {
-            if row[self.switch] > 0.0 {
-                for (j, &from) in self.action.iter().enumerate() {
-                    targets[(r, j)] = data.targets()[(r, from)];
-                }
-                group_of_sample[r] += groups.len();
-            }
-        }
-        FitData::new(self.states_of(data.states()), targets, group_of_sample, all)
     }
 }
 

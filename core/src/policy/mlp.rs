@@ -101,6 +101,12 @@ impl GaussianMlpPolicy {
         self.mirror.as_ref()
     }
 
+    /// The output layer, μ = W a + b of the last hidden activations a: what the fit's fused
+    /// output pass reads.
+    pub(crate) fn output_layer(&self) -> &Layer {
+        &self.layers[self.layers.len() - 1]
+    }
+
     /// The per-input normalization `(mean, std)`: the network sees (x_idx − mean) / std.
     pub fn normalization(&self) -> (&DVector<f64>, &DVector<f64>) {
         (&self.input_mean, &self.input_std)
