@@ -180,9 +180,9 @@ impl Scheduler {
         async move {
             metrics.jobs_dispatched.inc();
             let started = Instant::now();
-            // Converting a walker job is a copy of 2 MB (about 0.15 ms): done here, per attempt
-            // (retries are rare), since a hop to the blocking pool and back costs more than
-            // the copy on a loaded machine.
+            // Converting a job is one copy of its doubles: done here, per attempt (retries are
+            // rare), since a hop to the blocking pool and back costs more than the copy on a
+            // loaded machine (docs/perf/service.md).
             let wire = pb::TrajectoryJob::from(job.as_ref());
             let mut request = tonic::Request::new(pb::OptimizeTrajectoryRequest {
                 key: Some(key),

@@ -1,10 +1,10 @@
 //! The gRPC codec of every `cgps.v1` service: prost's, except that the encoder reserves the
 //! message's whole encoded length before writing it.
 //!
-//! tonic hands an encoder a buffer of 8 KiB, and prost writes into it without reserving, so a
-//! 2 MB job or a 2.7 MB result grew it by doubling: about ten reallocations, each copying
-//! what had been written so far into fresh pages. One reservation makes that a single
-//! allocation and no copy. Decoding is prost's (the bulk fields have their own codec in
+//! tonic hands an encoder a small buffer, and prost writes into it without reserving, so a
+//! message of megabytes (a job or a result) would grow it by doubling, each reallocation
+//! copying what had been written so far into fresh pages. One reservation makes that a single
+//! allocation and no copy (docs/perf/service.md has the sizes and timings). Decoding is prost's (the bulk fields have their own codec in
 //! [`crate::packed`]).
 
 use std::marker::PhantomData;

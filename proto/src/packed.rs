@@ -3,9 +3,9 @@
 //! in their wire bytes when received, and in core's matrices when sent.
 //!
 //! prost's generated code reads a packed double field one element at a time through the
-//! `Buf` trait (a bounds check, an `advance` and a possible `Vec` growth per double). A walker
-//! job and its result hold about 590 000 doubles, so that loop was the largest single cost of
-//! receiving them. Here a packed field becomes a reference-counted slice of the received
+//! `Buf` trait (a bounds check, an `advance` and a possible `Vec` growth per double), and a
+//! job and its result are almost entirely doubles, so that per-element loop would dominate
+//! receiving them (docs/perf/service.md has the sizes and timings). Here a packed field becomes a reference-counted slice of the received
 //! message (`Buf::copy_to_bytes`, which for tonic's buffer shares it rather than copying), and
 //! the conversions in [`crate::convert`] read the doubles from there into core's matrices,
 //! once. Encoding writes a field from wherever its doubles are, in one pass.

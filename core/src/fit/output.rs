@@ -5,10 +5,10 @@
 //!   μ_j = W a_j + b,   r_j = y_j − μ_j,   loss += ½ r_jᵀ W_g r_j,   d_j = −W_g r_j / N,
 //!   ∂/∂W += d_j a_jᵀ,  ∂/∂b += d_j,       δ_j = (Wᵀ d_j) ⊙ s_j   (∂loss/∂z of the hidden layer).
 //!
-//! As matrix products over the chunk these are three products with one dimension m = 6 (and
-//! one with inner dimension 6), where the general matrix multiply spends more time packing
-//! than multiplying; the per-sample residual loop then read everything once more. Fused, each
-//! sample is read once and every step is a short vector loop. The m outputs are padded to
+//! As matrix products over the chunk these are three products with one dimension m (and one
+//! with inner dimension m), a few outputs, where a general matrix multiply spends more time
+//! packing than multiplying, and a separate per-sample residual loop would read everything once
+//! more. Fused, each sample is read once and every step is a short vector loop. The m outputs are padded to
 //! whole vectors of [`LANES`] (zero weights, bias and targets in the padding, so it stays 0).
 //!
 //! The loop runs in a copy compiled for the CPU's widest vector instructions (`pulp`, run-time
@@ -276,8 +276,8 @@ fn hidden_delta(layer: &OutputLayer, d: &[f64], s: &[f64], delta: &mut [f64]) {
 
 /// ∂/∂W += d aᵀ for one sample, row by row: row i of g (H entries, stored one after another)
 /// gains d_i a. The loop over a row is contiguous, so it becomes whole-vector multiply–adds
-/// (by columns it would be one short vector per column, which the compiler turned into
-/// gathers and scatters).
+/// (by columns it would be one short vector per column, which compiles to gathers and
+/// scatters).
 #[inline(always)]
 fn rank_one_update(g: &mut [f64], d: &[f64], a: &[f64]) {
     for (g_i, &d_i) in g.chunks_exact_mut(a.len()).zip(d) {

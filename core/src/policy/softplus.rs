@@ -118,7 +118,8 @@ const EXP_SERIES: [f64; 14] = [
 ];
 
 /// e^x for x ≤ 0 (NaN for NaN), to about 1 ulp, as straight-line arithmetic like
-/// [`ln_1p_unit`] (the libm call was the next cost of the fit after `log1p`).
+/// [`ln_1p_unit`], for the same reason: a libm call per element is a large share of the fit
+/// and keeps the layer's loop from vectorizing (docs/perf/fit.md).
 ///
 /// x = k ln 2 + r with k = round(x / ln 2) and |r| ≤ ln 2 / 2, ln 2 split in two parts so that
 /// r is exact; e^r by its Taylor series to r¹³ (truncation below 5e-18 relative); 2^k built
@@ -166,8 +167,8 @@ const ATANH_SERIES: [f64; 11] = [
 
 /// log(1 + e) for e ∈ [0, 1], to about 1 ulp, as straight-line arithmetic.
 ///
-/// The fit evaluates softplus millions of times per objective evaluation, and the libm
-/// `log1p` call was half of the fit's time. With f = e, or f = (e − 1)/2 and ln 2 added when
+/// The fit evaluates softplus millions of times per objective evaluation, so a libm `log1p`
+/// call per element would be the largest cost of the fit (docs/perf/fit.md). With f = e, or f = (e − 1)/2 and ln 2 added when
 /// e > √2 − 1 (both exact for what matters: f = e keeps full relative precision for tiny e),
 /// log(1 + f) = 2 atanh(s) with s = f/(2 + f), |s| ≤ 0.172; the series 2 s Σ_k s^{2k}/(2k+1)
 /// to k = 10 leaves a truncation error below 1e-18 relative. No branches (selects only) and

@@ -149,8 +149,7 @@ pub fn covariance_pass(
         // dynamics change quickly along the trajectory (contacts), the same gains can be
         // unstable in the new model, and S_t propagated with them grows without bound; A_t
         // from Eq. 8 then follows M ⊇ (K − μπ_x) S (K − μπ_x)ᵀ, and a few passes do not
-        // recover (walker: tr S_t of 1e11 from gains that were stable one iteration before).
-        // Eq. 7 does not depend on S_t, so K_t is first recomputed in the new model with the
+        // recover. Eq. 7 does not depend on S_t, so K_t is first recomputed in the new model with the
         // current A_t, and S_t is propagated from those gains.
         feedback_sweep(input, &mut big_k, &a_cov, params, &mut ws)?;
     }

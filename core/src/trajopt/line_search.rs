@@ -8,9 +8,9 @@
 //! mean pass (Eq. 3–5 hold μπ_x fixed). That term is the covariance pass's to reduce, by
 //! choosing K_t at the new nominal; letting the candidate's μπ_x into it rewards a step for
 //! reaching states where the policy's gain happens to be closer to the old K_t. With a
-//! nonlinear policy that pays for large increases of the cost and of the mean mismatch: on the
-//! walker, steps into a fall were accepted because the 10-unit policy's Jacobian is smaller
-//! there (RESULTS.md, "Walker"). The covariance part ½ tr(Σ_t ℓ_xu,xu) and the entropy are
+//! nonlinear policy that reward can outweigh large increases of the cost and of the mean
+//! mismatch, for example where a saturated policy's Jacobian is small (docs/RESULTS.md,
+//! "Walker", has a case). The covariance part ½ tr(Σ_t ℓ_xu,xu) and the entropy are
 //! left out because they only change through relinearization, which the covariance pass
 //! accounts for afterwards.
 
