@@ -75,8 +75,3 @@ pub fn closed_loop_covariances(
     out
 }
 
-/// Σ_t ℓ_t(x_t, u_t) along a trajectory.
-pub fn trajectory_cost(cost: &dyn Cost, x: &[DVector<f64>], u: &[DVector<f64>]) -> f64 {
-    assert_eq!(x.len(), u.len(), "one action per state");
-    x.iter().zip(u).enumerate().map(|(t, (x, u))| cost.value(t, x, u)).sum()
-}

@@ -343,5 +343,5 @@ fn rollouts(
 /// Σ_t ℓ_t(x̂_t, û_t): the cost of q's nominal trajectory, which is the rollout of its mean
 /// controller after the line search.
 pub fn nominal_cost(q: &TrajectoryDistribution, cost: &dyn Cost) -> f64 {
-    rollout::trajectory_cost(cost, q.x_hat(), q.u_hat())
+    crate::cost::trajectory_cost(cost, q.x_hat(), q.u_hat())
 }

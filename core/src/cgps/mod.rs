@@ -29,6 +29,6 @@ pub use job::{
 };
 pub use record::{Evaluation, IterationRecord, IterationTimings};
 pub use rollout::{
-    FAILED_ROLLOUT_COST, Rollout, policy_cost, policy_rollout, rollout_cost, trajectory_cost,
+    FAILED_ROLLOUT_COST, Rollout, policy_cost, policy_rollout, rollout_cost,
 };
 pub use state::Cgps;

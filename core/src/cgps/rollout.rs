@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::cost::Cost;
+use crate::cost::{Cost, trajectory_cost};
 use crate::error::Result;
 use crate::policy::GaussianMlpPolicy;
 use crate::policy_linearization::PolicyLinearization;
@@ -56,11 +56,6 @@ pub fn rollout_cost(
         }
         Err(_) => FAILED_ROLLOUT_COST,
     }
-}
-
-/// Σ_t ℓ_t(x_t, u_t) of a trajectory's states and actions, unscaled.
-pub fn trajectory_cost(cost: &dyn Cost, states: &[DVector<f64>], actions: &[DVector<f64>]) -> f64 {
-    states.iter().zip(actions).enumerate().map(|(t, (x, u))| cost.value(t, x, u)).sum()
 }
 
 /// One rollout: T states, the T actions taken, and its total (unscaled) cost.

@@ -77,12 +77,7 @@ impl FitData {
             });
         }
         for (g, group) in groups.iter().enumerate() {
-            if !(group.lambda.is_finite() && group.lambda >= 0.0) {
-                return Err(CoreError::InvalidParameter {
-                    name: format!("fit groups[{g}].lambda"),
-                    reason: format!("{} is not finite and >= 0", group.lambda),
-                });
-            }
+            check::non_negative(|| format!("fit groups[{g}].lambda"), group.lambda)?;
             check::matrix(|| format!("fit groups[{g}].a_inv"), &group.a_inv, m, m)?;
             check::spd("fit group a_inv", g, &group.a_inv)?;
         }
@@ -139,19 +134,6 @@ impl FitData {
         } else {
             (vec![1.0; self.groups.len()], true)
         }
-    }
-
-    /// The same samples and targets with every group's weight set to λ_g = 1 and
-    /// A_g⁻¹ / (tr A_g⁻¹ / m), so that each group counts the same in the mean fit while keeping
-    /// the shape of its A_g⁻¹ ([`StepWeights::Equal`](super::StepWeights::Equal)).
-    pub fn with_equal_step_weights(&self) -> Result<Self> {
-        let m = self.action_dim() as f64;
-        let groups = self
-            .groups
-            .iter()
-            .map(|g| FitGroup { lambda: 1.0, a_inv: &g.a_inv * (m / g.a_inv.trace()) })
-            .collect();
-        Self::new(self.states.clone(), self.targets.clone(), self.group_of_sample.clone(), groups)
     }
 
     /// n_g, the number of samples of every group.
