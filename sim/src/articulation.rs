@@ -2,8 +2,8 @@
 //! joints, and the exact state write / force application / state read of one step.
 //!
 //! Multibody joints make the rapier state exactly the minimal state x = [q; q̇]: impulse joints
-//! would add drifting maximal coordinates that x does not capture. Pitfalls handled here (all
-//! measured on rapier 0.36):
+//! would add drifting maximal coordinates that x does not capture. Pitfalls handled here (rapier
+//! 0.36's behaviour):
 //! - multibody joints carry a hidden default damping of 0.1 per angular coordinate: replaced
 //!   by the model's documented damping;
 //! - the root's rotation is only honoured if written through the generalized coordinates;
@@ -32,7 +32,8 @@ const GROUND_GROUP: Group = Group::GROUP_2;
 const PARKING_HEIGHT: f64 = 1.0e4;
 
 /// The most generalized coordinates a robot may have: the per-step displacement buffer lives on
-/// the stack (a heap buffer per step showed up in the linearization profile).
+/// the stack, so that a step, which linearization runs thousands of times per time step,
+/// allocates nothing for it.
 const MAX_DOFS: usize = 32;
 
 /// A robot in a template world, ready to be stepped from any state.
@@ -93,8 +94,7 @@ impl Articulation {
                 links.push(h);
             } else {
                 // A robot that touches nothing needs no collider: the capsule's mass properties
-                // go straight onto the body, and the broad and narrow phases have nothing to do
-                // (the swimmer's linearization: about 130 → 110 µs per time step).
+                // go straight onto the body, and the broad and narrow phases have nothing to do.
                 let mass = collider.build().mass_properties();
                 links.push(world.bodies.insert(body.additional_mass_properties(mass).build()));
             }

@@ -14,10 +14,10 @@ use cgps_core::Dynamics;
 use nalgebra::DVector;
 
 use crate::articulation::Articulation;
-use crate::demo::{Simbicon, SimbiconParams};
 use crate::error::{Result, SimError};
 use crate::push::PushSpec;
 use crate::robots::RobotModel;
+use crate::simbicon::{Simbicon, SimbiconParams};
 use crate::terrain::Terrain;
 
 /// One condition's real dynamics x_{t+1} = f_t(x_t, u_t): a rapier step from a fresh copy of

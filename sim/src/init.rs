@@ -1,97 +1,32 @@
 //! Initial trajectory distributions q_i(τ) for the training conditions (Section 4 of the
-//! paper).
+//! paper), started as the robot asks ([`crate::robots::Robot::initialization`]); the settings
+//! are [`crate::spec::InitParams`].
 //!
-//! - Swimmer: unconstrained iLQG from rest on the task cost finds a swimming gait; its nominal
-//!   trajectory becomes q(τ) through the maximum-entropy (λ = 0) solution. The initial actions
-//!   are a travelling wave of torques, not zero: a straight chain at rest is a stationary point
-//!   of the cost (torques change its forward velocity only to second order), so iLQG started at
-//!   zero torques never leaves it. The wave runs from head to tail, which swims forward, and is
-//!   a cosine: the joints integrate torque against drag, and a sine's nonzero running mean
-//!   would drive them into their limits (where the dynamics are not smooth).
-//! - Walker: a rollout of the SIMBICON controller is a walking demonstration; DDP on the task
-//!   cost plus a tracking term ‖x − x_demo‖² and ‖u − u_demo‖², started from the demo
-//!   actions, turns it into a locally optimal trajectory near the demonstration, and the
-//!   maximum-entropy solution of that same cost gives q(τ) (so the gains K_t are the DDP
-//!   tracking gains, which keep samples of q near the walking gait).
+//! - Travelling wave (the swimmer): unconstrained iLQG from rest on the task cost finds a
+//!   swimming gait; its nominal trajectory becomes q(τ) through the maximum-entropy (λ = 0)
+//!   solution. The initial actions are a travelling wave of torques, not zero: a straight
+//!   chain at rest is a stationary point of the cost (torques change its forward velocity
+//!   only to second order), so iLQG started at zero torques never leaves it. The wave runs
+//!   from head to tail, which swims forward, and is a cosine: the joints integrate torque
+//!   against drag, and a sine's nonzero running mean would drive them into their limits
+//!   (where the dynamics are not smooth).
+//! - Demonstration (the walker): a rollout of the SIMBICON controller is a walking
+//!   demonstration; DDP on the task cost plus a tracking term ‖x − x_demo‖² and
+//!   ‖u − u_demo‖², started from the demo actions, turns it into a locally optimal trajectory
+//!   near the demonstration, and the maximum-entropy solution of that same cost gives q(τ)
+//!   (so the gains K_t are the DDP tracking gains, which keep samples of q near the walking
+//!   gait).
 
-use cgps_core::ilqg::{self, IlqgParams, IlqgSolution};
-use cgps_core::trajopt::{self, TrajOptParams};
+use cgps_core::ilqg::{self, IlqgSolution};
+use cgps_core::trajopt;
 use cgps_core::{Cost, CostDerivatives, Split, TrajectoryDistribution};
 use nalgebra::DVector;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
-use crate::demo::{DemoPolicyParams, demo_rollout};
-use crate::error::{Result, invalid};
-use crate::spec::RobotSpec;
+use crate::demo::demo_rollout;
+use crate::error::Result;
+use crate::robots::Initialization;
 use crate::task::Task;
-
-/// Settings of the initialization.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct InitParams {
-    /// iLQG settings (swimmer from rest, walker tracking). Default: core's defaults with at
-    /// most 100 iterations.
-    pub ilqg: IlqgParams,
-    /// Settings of the conversion to q(τ) (finite differences, dynamics noise).
-    pub traj_opt: TrajOptParams,
-    /// Swimmer: amplitude of the initial travelling-wave torques, N·m. Default 1: it bends the
-    /// joints by about 0.3 rad, and iLQG grows the stroke from there; 3 N·m bent them by about
-    /// 1 rad, and iLQG's first steps from perturbed starts then drove joints into their limits
-    /// and torques onto the clamp, where it stalled (at 0.1–0.25 m/s).
-    pub wave_amplitude: f64,
-    /// Swimmer: period of the initial travelling wave, s. Default 1.
-    pub wave_period: f64,
-    /// Walker: weight of ‖x_t − x_demo,t‖² in the tracking cost (state units⁻²). Default 1.
-    pub tracking_state_weight: f64,
-    /// Walker: weight of ‖u_t − u_demo,t‖² in the tracking cost, 1/(N·m)². Default 1e-3.
-    pub tracking_action_weight: f64,
-    /// Walker: fit the policy to the demonstration controller before the first iteration
-    /// (`crate::demo::demo_policy_data`). Default none: the first fit starts from random
-    /// weights.
-    pub demo_policy: Option<DemoPolicyParams>,
-}
-
-impl Default for InitParams {
-    fn default() -> Self {
-        Self {
-            ilqg: IlqgParams { max_iterations: 100, ..IlqgParams::default() },
-            traj_opt: TrajOptParams::default(),
-            wave_amplitude: 1.0,
-            wave_period: 1.0,
-            tracking_state_weight: 1.0,
-            tracking_action_weight: 1e-3,
-            demo_policy: None,
-        }
-    }
-}
-
-impl InitParams {
-    /// Checks the weights and the core parameter structs.
-    pub fn validate(&self) -> Result<()> {
-        self.ilqg.validate()?;
-        self.traj_opt.validate()?;
-        if !(self.wave_amplitude.is_finite()
-            && self.wave_amplitude > 0.0
-            && self.wave_period.is_finite()
-            && self.wave_period > 0.0)
-        {
-            return Err(invalid("init.wave_amplitude/wave_period", "must be finite and > 0"));
-        }
-        for (name, v) in [
-            ("init.tracking_state_weight", self.tracking_state_weight),
-            ("init.tracking_action_weight", self.tracking_action_weight),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(invalid(name, format!("must be finite and >= 0, got {v}")));
-            }
-        }
-        if let Some(p) = &self.demo_policy {
-            p.validate()?;
-        }
-        Ok(())
-    }
-}
 
 /// The task cost plus w_x ‖x − x_ref,t‖² + w_u ‖u − u_ref,t‖²: the cost DDP tracks a
 /// demonstration with. Exact derivatives.
@@ -189,8 +124,8 @@ impl Task {
         let cost = self.cost(Split::Train, i)?;
         let initial = self.initial(Split::Train, i)?;
         let x0 = initial.mean();
-        match self.spec().robot {
-            RobotSpec::Swimmer(_) => {
+        match self.robot().initialization() {
+            Initialization::TravellingWave => {
                 let m = self.model().action_dim();
                 let omega = 2.0 * std::f64::consts::PI / params.wave_period;
                 // Joint k lags joint k − 1 by a quarter period: a wave running from head to tail.
@@ -215,7 +150,7 @@ impl Task {
                 )?;
                 Ok(InitialTrajectory { q, solution, demo_x: vec![] })
             }
-            RobotSpec::Walker(_) => {
+            Initialization::Demonstration => {
                 let demo = demo_rollout(self, Split::Train, i, horizon)?;
                 let tracking = TrackingCost {
                     base: cost,

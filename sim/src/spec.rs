@@ -1,18 +1,24 @@
 //! [`TaskSpec`]: the serde description of a task (robot, conditions, horizon, cost,
 //! demonstrations, initialization), and its validation.
 //!
+//! The initialization's settings ([`InitParams`], [`DemoPolicyParams`]) live here rather than
+//! next to the code that uses them (`init`, `demo::demo_policy_data`): that code needs a built
+//! task, and a task is described without it.
+//!
 //! A spec is what a run config names and what a worker receives; `TaskSpec::build` turns it
 //! into a [`crate::Task`]. Every struct denies unknown fields, so a typo is an error, and
 //! `validate` names the offending field.
 
+use cgps_core::ilqg::IlqgParams;
+use cgps_core::trajopt::TrajOptParams;
 use serde::{Deserialize, Serialize};
 
 use crate::cost::CostParams;
-use crate::demo::SimbiconParams;
 use crate::error::{Result, SimError, invalid};
-use crate::init::InitParams;
 use crate::push::PushSpec;
-use crate::robots::{SwimmerParams, WalkerParams};
+use crate::robots::{Robot, SwimmerParams, TaskPart, WalkerParams};
+use crate::simbicon::SimbiconParams;
+pub use crate::success::SuccessParams;
 use crate::terrain::{TerrainSpec, UnevenTerrainParams};
 
 /// Which robot, with its parameters.
@@ -23,6 +29,16 @@ pub enum RobotSpec {
     Swimmer(SwimmerParams),
     /// The 7-link walker (n = 18, m = 6).
     Walker(WalkerParams),
+}
+
+impl RobotSpec {
+    /// The robot this spec names: the one place that turns `kind` into a [`Robot`].
+    pub fn as_robot(&self) -> &dyn Robot {
+        match self {
+            RobotSpec::Swimmer(p) => p,
+            RobotSpec::Walker(p) => p,
+        }
+    }
 }
 
 /// A perturbation of the robot's nominal initial state, drawn from a seeded normal
@@ -60,22 +76,136 @@ pub struct ConditionSpec {
     pub initial: InitialPerturbation,
 }
 
-/// Thresholds of [`crate::Task::success`].
+/// Settings of the initialization (`crate::init`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct SuccessParams {
-    /// Walker: the torso centre must stay at least this high above the ground, m. Default 0.8
-    /// (the standing height is 1.23 m; a fallen walker's torso is below 0.5 m).
-    pub min_height: f64,
-    /// Walker: |torso angle| must stay below this, rad. Default 0.8 (about 45°).
-    pub max_torso_angle: f64,
-    /// The mean forward velocity must reach this fraction of the target. Default 0.8.
-    pub velocity_fraction: f64,
+pub struct InitParams {
+    /// iLQG settings (swimmer from rest, walker tracking). Default: core's defaults with at
+    /// most 100 iterations.
+    pub ilqg: IlqgParams,
+    /// Settings of the conversion to q(τ) (finite differences, dynamics noise).
+    pub traj_opt: TrajOptParams,
+    /// Swimmer: amplitude of the initial travelling-wave torques, N·m. Default 1: small
+    /// enough that the joints bend well inside their limits and iLQG grows the stroke from
+    /// there; a larger wave lets iLQG's first steps from perturbed starts drive joints into
+    /// their limits and torques onto the clamp, where the dynamics are not smooth and it
+    /// stalls.
+    pub wave_amplitude: f64,
+    /// Swimmer: period of the initial travelling wave, s. Default 1.
+    pub wave_period: f64,
+    /// Walker: weight of ‖x_t − x_demo,t‖² in the tracking cost (state units⁻²). Default 1.
+    pub tracking_state_weight: f64,
+    /// Walker: weight of ‖u_t − u_demo,t‖² in the tracking cost, 1/(N·m)². Default 1e-3.
+    pub tracking_action_weight: f64,
+    /// Walker: fit the policy to the demonstration controller before the first iteration
+    /// (`crate::demo::demo_policy_data`). Default none: the first fit starts from random
+    /// weights.
+    pub demo_policy: Option<DemoPolicyParams>,
 }
 
-impl Default for SuccessParams {
+impl Default for InitParams {
     fn default() -> Self {
-        Self { min_height: 0.8, max_torso_angle: 0.8, velocity_fraction: 0.8 }
+        Self {
+            ilqg: IlqgParams { max_iterations: 100, ..IlqgParams::default() },
+            traj_opt: TrajOptParams::default(),
+            wave_amplitude: 1.0,
+            wave_period: 1.0,
+            tracking_state_weight: 1.0,
+            tracking_action_weight: 1e-3,
+            demo_policy: None,
+        }
+    }
+}
+
+impl InitParams {
+    /// Checks the weights and the core parameter structs.
+    pub fn validate(&self) -> Result<()> {
+        self.ilqg.validate()?;
+        self.traj_opt.validate()?;
+        if !(self.wave_amplitude.is_finite()
+            && self.wave_amplitude > 0.0
+            && self.wave_period.is_finite()
+            && self.wave_period > 0.0)
+        {
+            return Err(invalid("init.wave_amplitude/wave_period", "must be finite and > 0"));
+        }
+        for (name, v) in [
+            ("init.tracking_state_weight", self.tracking_state_weight),
+            ("init.tracking_action_weight", self.tracking_action_weight),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(name, format!("must be finite and >= 0, got {v}")));
+            }
+        }
+        if let Some(p) = &self.demo_policy {
+            p.validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// Settings of the demonstration fit (`[task.init.demo_policy]`,
+/// `crate::demo::demo_policy_data`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DemoPolicyParams {
+    /// Standard deviation of the torque noise added to every joint during the rollouts, N·m.
+    /// Default 30: the rollouts must spread far enough around the gait for the fit to see how
+    /// the controller corrects a deviation (docs/sim.md has what smaller noise gives).
+    pub noise_std: f64,
+    /// Noisy rollouts per training condition (each as long as the horizon). Default 10.
+    pub rollouts: usize,
+    /// Seed of the noise. Default 0.
+    pub seed: u64,
+    /// L-BFGS iterations of the fit. Default 300.
+    pub fit_iterations: u64,
+    /// The standard deviation σπ of the fitted policy's actions, N·m: the fit's single group
+    /// has A = σπ²·I, so the closed-form Σπ after the fit is σπ²·I. Default 30, the
+    /// rollouts' noise. A q_i that follows the policy (`follow_policy`) draws its samples with
+    /// this noise, and over the samples' spread the policy is far from its own linearization,
+    /// so a small σπ makes the policy's KL from such a q_i large (docs/sim.md).
+    pub policy_std: f64,
+    /// Replace the tracked initial q_i by distributions that follow the fitted policy (its
+    /// own linearization along its rollout, `cgps_core::trajopt::policy_distribution`), so
+    /// that q and π agree from the start. Default false: the q_i track the demonstration.
+    pub follow_policy: bool,
+}
+
+impl Default for DemoPolicyParams {
+    fn default() -> Self {
+        Self {
+            noise_std: 30.0,
+            policy_std: 30.0,
+            rollouts: 10,
+            seed: 0,
+            fit_iterations: 300,
+            follow_policy: false,
+        }
+    }
+}
+
+impl DemoPolicyParams {
+    /// Checks: noise finite and ≥ 0, at least one rollout and one fit iteration.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(invalid(
+                "init.demo_policy.noise_std",
+                format!("must be finite and >= 0, got {}", self.noise_std),
+            ));
+        }
+        if !(self.policy_std.is_finite() && self.policy_std > 0.0) {
+            return Err(invalid(
+                "init.demo_policy.policy_std",
+                format!("must be finite and > 0, got {}", self.policy_std),
+            ));
+        }
+        if self.rollouts == 0 {
+            return Err(invalid("init.demo_policy.rollouts", "must be at least 1"));
+        }
+        if self.fit_iterations == 0 {
+            return Err(invalid("init.demo_policy.fit_iterations", "must be at least 1"));
+        }
+        Ok(())
     }
 }
 
@@ -132,8 +262,8 @@ impl TaskSpec {
     /// The 3-link swimmer, one training condition from rest, T = 200 at dt = 0.05 s (10 s:
     /// the gait needs about one 1 s stroke to start, so a longer horizon is what lets the mean
     /// velocity over the horizon approach the target). Success is a mean forward velocity of at
-    /// least 80% of the cost's 0.4 m/s target. The swimmer's iLQG gets up to 200 iterations
-    /// (from rest it reaches about 95% of the target).
+    /// least 80% of the cost's 0.4 m/s target. The swimmer's iLQG gets up to 200 iterations:
+    /// from rest it needs more than the walker's tracking to grow a stroke.
     pub fn swimmer_default() -> Self {
         let mut init = InitParams::default();
         init.ilqg.max_iterations = 200;
@@ -188,34 +318,24 @@ impl TaskSpec {
 
     /// The time step, s.
     pub fn dt(&self) -> f64 {
-        self.dt.unwrap_or(match self.robot {
-            RobotSpec::Swimmer(_) => 0.05,
-            RobotSpec::Walker(_) => 0.01,
-        })
+        self.dt.unwrap_or_else(|| self.robot.as_robot().default_dt())
     }
 
     /// The horizon T.
     pub fn horizon(&self) -> usize {
-        self.horizon.unwrap_or(match self.robot {
-            RobotSpec::Swimmer(_) => 200,
-            RobotSpec::Walker(_) => 500,
-        })
+        self.horizon.unwrap_or_else(|| self.robot.as_robot().default_horizon())
     }
 
     /// The cost parameters.
     pub fn cost(&self) -> CostParams {
-        self.cost.clone().unwrap_or_else(|| match self.robot {
-            RobotSpec::Swimmer(_) => CostParams::swimmer_default(),
-            RobotSpec::Walker(_) => CostParams::walker_default(),
-        })
+        self.cost.clone().unwrap_or_else(|| self.robot.as_robot().default_cost())
     }
 
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<()> {
-        match &self.robot {
-            RobotSpec::Swimmer(p) => p.validate()?,
-            RobotSpec::Walker(p) => p.validate()?,
-        }
+        let robot = self.robot.as_robot();
+        let supports = |part, name: &str| robot.supports(part).map_err(|r| invalid(name, r));
+        robot.validate()?;
         let dt = self.dt();
         if !(dt.is_finite() && dt > 0.0 && dt <= 0.1) {
             return Err(invalid("dt", format!("must be in (0, 0.1] s, got {dt}")));
@@ -225,16 +345,14 @@ impl TaskSpec {
             return Err(invalid("horizon", format!("must be in 2..=100000, got {horizon}")));
         }
         self.cost().validate()?;
-        if matches!(self.robot, RobotSpec::Swimmer(_)) {
-            if self.gait_features {
-                return Err(invalid("gait_features", "only the walker has a gait"));
-            }
-            if self.stance_frame {
-                return Err(invalid("stance_frame", "only the walker has legs"));
-            }
-            if self.init.demo_policy.is_some() {
-                return Err(invalid("init.demo_policy", "the swimmer has no demonstration"));
-            }
+        if self.gait_features {
+            supports(TaskPart::GaitFeatures, "gait_features")?;
+        }
+        if self.stance_frame {
+            supports(TaskPart::StanceFrame, "stance_frame")?;
+        }
+        if self.init.demo_policy.is_some() {
+            supports(TaskPart::DemoPolicy, "init.demo_policy")?;
         }
         if self.stance_frame && !self.gait_features {
             return Err(invalid("stance_frame", "needs gait_features = true (the stance leg)"));
@@ -247,12 +365,7 @@ impl TaskSpec {
                 let name = format!("{split}[{i}]");
                 c.terrain.validate(&format!("{name}.terrain"))?;
                 if let Some(push) = &c.push {
-                    if matches!(self.robot, RobotSpec::Swimmer(_)) {
-                        return Err(invalid(
-                            format!("{name}.push"),
-                            "the swimmer cannot be pushed",
-                        ));
-                    }
+                    supports(TaskPart::Push, &format!("{name}.push"))?;
                     push.validate(&format!("{name}.push"))?;
                     if push.at_step >= horizon {
                         return Err(invalid(
@@ -261,11 +374,8 @@ impl TaskSpec {
                         ));
                     }
                 }
-                if matches!(self.robot, RobotSpec::Swimmer(_)) && c.terrain != TerrainSpec::Flat {
-                    return Err(invalid(
-                        format!("{name}.terrain"),
-                        "the swimmer has no ground: use flat",
-                    ));
+                if c.terrain != TerrainSpec::Flat {
+                    supports(TaskPart::Terrain, &format!("{name}.terrain"))?;
                 }
                 let p = &c.initial;
                 for (field, v) in [

@@ -12,9 +12,8 @@ use serde::{Deserialize, Serialize};
 use crate::cost::TaskCost;
 use crate::dynamics::RobotDynamics;
 use crate::error::{Result, SimError};
-use crate::robots::walker::{self, joint};
-use crate::robots::{RobotModel, WalkerParams};
-use crate::spec::{ConditionSpec, RobotSpec, TaskSpec};
+use crate::robots::{Robot, RobotModel, root};
+use crate::spec::{ConditionSpec, TaskSpec};
 
 /// One built condition.
 struct BuiltCondition {
@@ -53,10 +52,7 @@ impl TaskSpec {
     /// Validates the spec and builds every condition.
     pub fn build(&self) -> Result<Task> {
         self.validate()?;
-        let model = match &self.robot {
-            RobotSpec::Swimmer(p) => p.model(),
-            RobotSpec::Walker(p) => p.model(),
-        };
+        let model = self.robot.as_robot().model();
         let build = |c: &ConditionSpec| -> Result<BuiltCondition> {
             let terrain = c.terrain.build();
             let mut dynamics =
@@ -75,16 +71,15 @@ impl TaskSpec {
         Ok(Task { spec: self.clone(), model, train, test })
     }
 
-    /// The robot's nominal initial state: the swimmer straight and at rest; the walker at rest
-    /// in a double stance (leg 0 ahead, leg 1 behind, feet flat on flat ground).
+    /// The robot's nominal initial state ([`Robot::nominal_state`]): the swimmer straight and
+    /// at rest; the walker at rest in a double stance (leg 0 ahead, leg 1 behind, feet flat on
+    /// flat ground).
     pub fn nominal_initial_state(&self) -> DVector<f64> {
-        match &self.robot {
-            RobotSpec::Swimmer(p) => DVector::zeros(2 * (p.links + 2)),
-            RobotSpec::Walker(p) => walker_double_stance(p),
-        }
+        self.robot.as_robot().nominal_state()
     }
 
-    /// p(x_1) of condition `c`: the perturbed nominal state with a diagonal spread. With gait
+    /// p(x_1) of condition `c`: the perturbed nominal state, where the robot would stand on
+    /// the condition's ground ([`Robot::stand`]), with a diagonal spread. With gait
     /// features the mean's features are read from its physical part and get no spread (a
     /// sample's features are the mean's until the first step recomputes them).
     fn initial_state(&self, c: &ConditionSpec, dynamics: &RobotDynamics) -> Result<InitialState> {
@@ -97,18 +92,7 @@ impl TaskSpec {
             let z: f64 = StandardNormal.sample(&mut rng);
             mean[i] += std * z;
         }
-        if matches!(self.robot, RobotSpec::Walker(_)) {
-            // The perturbation moves the feet off the ground (or into it): the walker is
-            // raised or lowered so that its lower foot touches the ground, as it would stand.
-            // Left in the air, it drops onto whichever foot the perturbation made lower, and
-            // which foot that is changes the whole gait that follows.
-            let (model, terrain) = (dynamics.model(), dynamics.terrain());
-            let poses = model.link_poses(&mean.as_slice()[..model.state_dim() / 2]);
-            let lowest = (0..2)
-                .map(|leg| walker::foot_clearance(model, terrain, &poses, leg))
-                .fold(f64::INFINITY, f64::min);
-            mean[1] -= lowest;
-        }
+        self.robot.as_robot().stand(&mut mean, dynamics.model(), dynamics.terrain());
         let mean = dynamics.observe(mean.as_slice());
         let mut cov = DMatrix::zeros(mean.len(), mean.len());
         for i in 1..n {
@@ -118,28 +102,15 @@ impl TaskSpec {
     }
 }
 
-/// Hip angle of each leg in the initial double stance, rad.
-const STANCE_HIP: f64 = 0.25;
-
-fn walker_double_stance(p: &WalkerParams) -> DVector<f64> {
-    let mut x = DVector::zeros(18);
-    let leg = p.thigh_length + p.shin_length;
-    x[1] = p.torso_length / 2.0
-        + leg * STANCE_HIP.cos()
-        + p.ankle_height
-        + crate::robots::walker::FOOT_RADIUS;
-    for (i, hip) in [(0, STANCE_HIP), (1, -STANCE_HIP)] {
-        x[3 + joint::hip(i)] = hip;
-        // feet flat: torso (0) + hip + knee (0) + ankle = 0
-        x[3 + joint::ankle(i)] = -hip;
-    }
-    x
-}
-
 impl Task {
     /// The spec this task was built from.
     pub fn spec(&self) -> &TaskSpec {
         &self.spec
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &dyn Robot {
+        self.spec.robot.as_robot()
     }
 
     /// The robot's kinematic description.
@@ -182,17 +153,15 @@ impl Task {
         Ok(&self.get(split, i)?.initial)
     }
 
-    /// The state indices the policy sees. The walker leaves out root x (index 0), the swimmer
-    /// root x and y (indices 0 and 1): the task is the same wherever the robot is, so a policy
-    /// that saw its absolute position would have to learn that invariance from data.
+    /// The state indices the policy sees: all but the leading coordinates the task does not
+    /// depend on ([`Robot::invariant_coordinates`]: root x for the walker, root x and y for the
+    /// swimmer). A policy that saw its absolute position would have to learn that invariance
+    /// from data.
     ///
     /// With `stance_frame` the stance-leg feature is left out too: it selects the frame
     /// ([`Self::policy_mirror`]), and in that frame the stance leg is always the first.
     pub fn policy_inputs(&self) -> Vec<usize> {
-        let first = match self.spec.robot {
-            RobotSpec::Swimmer(_) => 2,
-            RobotSpec::Walker(_) => 1,
-        };
+        let first = self.robot().invariant_coordinates();
         let stance = self.stance_feature();
         (first..Problem::state_dim(self)).filter(|&i| Some(i) != stance).collect()
     }
@@ -202,18 +171,7 @@ impl Task {
     /// its torques are swapped back, so it always sees the stance leg first. None otherwise.
     pub fn policy_mirror(&self) -> Option<Mirror> {
         let switch = self.stance_feature()?;
-        let n = Problem::state_dim(self);
-        let mut state: Vec<usize> = (0..n).collect();
-        let mut action: Vec<usize> = (0..self.model.action_dim()).collect();
-        let dofs = self.model.state_dim() / 2;
-        for leg_joint in 0..3 {
-            let (a, b) = (joint::hip(0) + leg_joint, joint::hip(1) + leg_joint);
-            action.swap(a, b);
-            for base in [3, 3 + dofs] {
-                state.swap(base + a, base + b);
-            }
-        }
-        Some(Mirror { switch, state, action })
+        self.robot().stance_mirror(switch, Problem::state_dim(self))
     }
 
     /// The index of the stance-leg feature when the policy sees the stance frame.
@@ -222,11 +180,10 @@ impl Task {
     }
 
     /// Whether a rollout `xs` (T states, with actions `us`) of condition `i` of `split`
-    /// succeeded, with the thresholds of `TaskSpec::success`:
-    /// - walker: the torso centre stays at least `min_height` above the ground below it and
-    ///   |torso angle| ≤ `max_torso_angle` at every step, and the mean forward velocity is at
-    ///   least `velocity_fraction` × the cost's target velocity;
-    /// - swimmer: the mean forward velocity reaches `velocity_fraction` × the target.
+    /// succeeded, with the thresholds of `TaskSpec::success`: it did not fall ([`Robot::fell`];
+    /// the walker's torso centre stays at least `min_height` above the ground below it and
+    /// |torso angle| ≤ `max_torso_angle` at every step, the swimmer cannot fall), and the mean
+    /// forward velocity is at least `velocity_fraction` × the cost's target velocity.
     pub fn success(
         &self,
         split: Split,
@@ -266,14 +223,11 @@ impl Task {
         }
         let s = &self.spec.success;
         let duration = (xs.len() - 1) as f64 * self.dt();
-        let mean_forward_velocity = (xs[xs.len() - 1][0] - xs[0][0]) / duration;
+        let mean_forward_velocity = (xs[xs.len() - 1][root::X] - xs[0][root::X]) / duration;
         let min_height =
             xs.iter().map(|x| cond.cost.height_above_ground(x)).fold(f64::INFINITY, f64::min);
-        let max_abs_angle = xs.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
-        let fell = match self.spec.robot {
-            RobotSpec::Swimmer(_) => false,
-            RobotSpec::Walker(_) => min_height < s.min_height || max_abs_angle > s.max_torso_angle,
-        };
+        let max_abs_angle = xs.iter().map(|x| x[root::ANGLE].abs()).fold(0.0, f64::max);
+        let fell = self.robot().fell(min_height, max_abs_angle, s);
         let target = cond.cost.params().target_velocity;
         let fast_enough = mean_forward_velocity >= s.velocity_fraction * target;
         let mean_cost = if us.is_empty() {

@@ -5,7 +5,6 @@ use cgps_core::verdict::{ConditionVerdict, Verdict};
 use cgps_core::{PolicyLinearization, Problem, Split};
 use rayon::prelude::*;
 
-use crate::spec::RobotSpec;
 use crate::task::Task;
 
 impl Task {
@@ -14,12 +13,9 @@ impl Task {
         let s = &self.spec().success;
         let target = self.cost(Split::Train, 0).map_or(0.0, |c| c.params().target_velocity);
         let velocity = format!("mean forward velocity ≥ {:.3} m/s", s.velocity_fraction * target);
-        match self.spec().robot {
-            RobotSpec::Swimmer(_) => velocity,
-            RobotSpec::Walker(_) => format!(
-                "no fall (torso ≥ {} m above the ground, |torso angle| ≤ {} rad) and {velocity}",
-                s.min_height, s.max_torso_angle
-            ),
+        match self.robot().fall_criterion(s) {
+            Some(fall) => format!("{fall} and {velocity}"),
+            None => velocity,
         }
     }
 

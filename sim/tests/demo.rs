@@ -63,18 +63,15 @@ fn demo_action_is_a_function_of_the_state() {
     }
 }
 
-/// Run directories written with the timed state machine hold its two removed fields at their
-/// defaults; those still load, and setting either to anything else is an error naming it.
+/// The timed state machine's fields are gone: like any unknown field, each is a parse error
+/// that names it, even at its old default.
 #[test]
-fn removed_timer_fields_load_at_their_old_defaults_only() {
+fn the_timed_machines_fields_are_unknown() {
     use cgps_sim::demo::SimbiconParams;
-    let parse = |text: &str| toml::from_str::<SimbiconParams>(text).expect("parses").validate();
-    assert!(parse("lift_duration = 0.253\nmax_step_duration = 0.8\nkp_hip = 90.0").is_ok());
-    for text in ["lift_duration = 0.3", "max_step_duration = 1.0"] {
-        let err = parse(text).expect_err("an override of a removed field");
+    for text in ["lift_duration = 0.253", "max_step_duration = 0.8"] {
+        let err = toml::from_str::<SimbiconParams>(text).expect_err("a removed field");
         let field = text.split(' ').next().expect("a field name");
         assert!(err.to_string().contains(field), "{text}: {err}");
     }
-    let written = toml::to_string(&SimbiconParams::default()).expect("serializes");
-    assert!(!written.contains("lift_duration") && !written.contains("max_step_duration"));
+    assert!(toml::from_str::<SimbiconParams>("kp_hip = 90.0").is_ok());
 }

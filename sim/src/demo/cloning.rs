@@ -6,84 +6,17 @@
 //! gait, and every visited state is labelled with the controller's noise-free action
 //! u = g(x), so the fit sees how the controller corrects a deviation.
 
+use crate::error::{Result, SimError};
+use crate::robots::walker::state;
+use crate::simbicon::Simbicon;
+use crate::spec::DemoPolicyParams;
+use crate::task::Task;
 use cgps_core::fit::{FitData, FitGroup};
 use cgps_core::{Problem, Split};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal};
-use serde::{Deserialize, Serialize};
-
-use super::Simbicon;
-use crate::error::{Result, SimError, invalid};
-use crate::task::Task;
-
-/// Settings of the demonstration fit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DemoPolicyParams {
-    /// Standard deviation of the torque noise added to every joint during the rollouts, N·m.
-    /// Default 30: with 10 N·m the rollouts stay so close to the gait that a 10-unit policy
-    /// (with the gait features) fitted to them still falls on the four starts of
-    /// `configs/walker-10.toml`; with 30 it walks on all four.
-    pub noise_std: f64,
-    /// Noisy rollouts per training condition (each as long as the horizon). Default 10.
-    pub rollouts: usize,
-    /// Seed of the noise. Default 0.
-    pub seed: u64,
-    /// L-BFGS iterations of the fit. Default 300.
-    pub fit_iterations: u64,
-    /// The standard deviation σπ of the fitted policy's actions, N·m: the fit's single group
-    /// has A = σπ²·I, so the closed-form Σπ after the fit is σπ²·I. Default 30, the
-    /// rollouts' noise. A q_i that follows the policy (`follow_policy`) draws its samples with
-    /// this noise. On the walker the policy's KL from such a q_i, at q_i's own samples, is
-    /// 209 nats per step with σπ = 30 and 14,916 with σπ = 3 (condition 0 of
-    /// `configs/walker-10.toml` with gait features): over the samples' spread the policy is
-    /// far from its own linearization.
-    pub policy_std: f64,
-    /// Replace the tracked initial q_i by distributions that follow the fitted policy (its
-    /// own linearization along its rollout, `cgps_core::trajopt::policy_distribution`), so
-    /// that q and π agree from the start. Default false: the q_i track the demonstration.
-    pub follow_policy: bool,
-}
-
-impl Default for DemoPolicyParams {
-    fn default() -> Self {
-        Self {
-            noise_std: 30.0,
-            policy_std: 30.0,
-            rollouts: 10,
-            seed: 0,
-            fit_iterations: 300,
-            follow_policy: false,
-        }
-    }
-}
-
-impl DemoPolicyParams {
-    /// Checks: noise finite and ≥ 0, at least one rollout and one fit iteration.
-    pub fn validate(&self) -> Result<()> {
-        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
-            return Err(invalid(
-                "init.demo_policy.noise_std",
-                format!("must be finite and >= 0, got {}", self.noise_std),
-            ));
-        }
-        if !(self.policy_std.is_finite() && self.policy_std > 0.0) {
-            return Err(invalid(
-                "init.demo_policy.policy_std",
-                format!("must be finite and > 0, got {}", self.policy_std),
-            ));
-        }
-        if self.rollouts == 0 {
-            return Err(invalid("init.demo_policy.rollouts", "must be at least 1"));
-        }
-        if self.fit_iterations == 0 {
-            return Err(invalid("init.demo_policy.fit_iterations", "must be at least 1"));
-        }
-        Ok(())
-    }
-}
 
 /// The training set: on every training condition, `params.rollouts` rollouts of the
 /// demonstration controller from the mean of p(x_1) with N(0, noise_std²) added to every
@@ -108,7 +41,7 @@ pub fn demo_policy_data(task: &Task, params: &DemoPolicyParams) -> Result<FitDat
             let mut x = x0.clone();
             for t in 0..horizon {
                 let upright = cost.height_above_ground(&x) >= bounds.min_height
-                    && x[2].abs() <= bounds.max_torso_angle;
+                    && x[state::TORSO_ANGLE].abs() <= bounds.max_torso_angle;
                 if !upright {
                     break;
                 }

@@ -3,7 +3,7 @@
 use cgps_core::Split;
 use nalgebra::DVector;
 
-use crate::demo::Simbicon;
+use crate::simbicon::Simbicon;
 use crate::error::Result;
 use crate::task::Task;
 

@@ -14,6 +14,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
 
+/// Indices of the root's coordinates in every robot's state x = [q; q̇].
+pub mod root {
+    /// Root x, m.
+    pub const X: usize = 0;
+    /// Root y, m.
+    pub const Y: usize = 1;
+    /// Root angle, rad.
+    pub const ANGLE: usize = 2;
+    /// How many root coordinates come before the joint angles.
+    pub const DOFS: usize = 3;
+}
+
 /// Along which local axis a link's capsule lies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -111,7 +123,7 @@ impl LinkPose {
 impl RobotModel {
     /// Number of generalized coordinates: 3 root coordinates plus one per joint.
     pub fn num_dofs(&self) -> usize {
-        3 + self.joints.len()
+        root::DOFS + self.joints.len()
     }
 
     /// State dimension n = 2 × dofs.

@@ -6,10 +6,17 @@
 //! it along −x at the zero pose, so swimming forward (+x, the cost's direction) is head first,
 //! driven by a bending wave that runs from head to tail (the thrust points against the wave).
 
+use cgps_core::policy::Mirror;
+use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
+use crate::cost::CostParams;
 use crate::error::{Result, invalid};
-use crate::robots::{DragModel, JointModel, LinkAxis, LinkModel, RobotModel};
+use crate::robots::{
+    DragModel, Initialization, JointModel, LinkAxis, LinkModel, Robot, RobotModel, TaskPart,
+};
+use crate::success::SuccessParams;
+use crate::terrain::Terrain;
 
 /// Parameters of the swimmer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -25,7 +32,7 @@ pub struct SwimmerParams {
     pub link_mass: f64,
     /// Joint angle limits ±, rad. Default 1.7 (about 100°).
     pub joint_limit: f64,
-    /// Torque limit of every joint, N·m. Default 40: above the 28 N·m peak of the optimized
+    /// Torque limit of every joint, N·m. Default 40: above the peak torque of the optimized
     /// gait's start, so the clamp (where ∂f/∂u = 0 and iLQG loses its gradient) never binds
     /// near the optimum; w_u keeps the torques moderate instead.
     pub torque_limit: f64,
@@ -53,6 +60,70 @@ impl Default for SwimmerParams {
             armature: 0.0,
             solver_iterations: 2,
         }
+    }
+}
+
+impl Robot for SwimmerParams {
+    fn validate(&self) -> Result<()> {
+        SwimmerParams::validate(self)
+    }
+
+    fn model(&self) -> RobotModel {
+        SwimmerParams::model(self)
+    }
+
+    /// 0.05 s.
+    fn default_dt(&self) -> f64 {
+        0.05
+    }
+
+    /// 200 (10 s at the default dt).
+    fn default_horizon(&self) -> usize {
+        200
+    }
+
+    fn default_cost(&self) -> CostParams {
+        CostParams::swimmer_default()
+    }
+
+    fn supports(&self, part: TaskPart) -> std::result::Result<(), &'static str> {
+        Err(match part {
+            TaskPart::GaitFeatures => "only the walker has a gait",
+            TaskPart::StanceFrame => "only the walker has legs",
+            TaskPart::DemoPolicy => "the swimmer has no demonstration",
+            TaskPart::Push => "the swimmer cannot be pushed",
+            TaskPart::Terrain => "the swimmer has no ground: use flat",
+        })
+    }
+
+    /// Straight and at rest.
+    fn nominal_state(&self) -> DVector<f64> {
+        DVector::zeros(2 * (self.links + 2))
+    }
+
+    /// The swimmer floats: any pose is where it would be.
+    fn stand(&self, _x: &mut DVector<f64>, _model: &RobotModel, _terrain: &Terrain) {}
+
+    /// Root x and y: with no gravity and no ground, swimming is the same anywhere.
+    fn invariant_coordinates(&self) -> usize {
+        2
+    }
+
+    /// A swimmer cannot fall.
+    fn fell(&self, _min_height: f64, _max_abs_angle: f64, _bounds: &SuccessParams) -> bool {
+        false
+    }
+
+    fn fall_criterion(&self, _bounds: &SuccessParams) -> Option<String> {
+        None
+    }
+
+    fn stance_mirror(&self, _switch: usize, _state_dim: usize) -> Option<Mirror> {
+        None
+    }
+
+    fn initialization(&self) -> Initialization {
+        Initialization::TravellingWave
     }
 }
 

@@ -6,10 +6,16 @@
 //! forward) is positive, knee flexion negative, ankle dorsiflexion (toes up) positive.
 //! "Left" and "right" only name the two legs (index 0 and 1); in the plane they coincide.
 
+use cgps_core::policy::Mirror;
+use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
+use crate::cost::CostParams;
 use crate::error::{Result, invalid};
-use crate::robots::{JointModel, LinkAxis, LinkModel, LinkPose, RobotModel};
+use crate::robots::{
+    Initialization, JointModel, LinkAxis, LinkModel, LinkPose, Robot, RobotModel, TaskPart,
+};
+use crate::success::SuccessParams;
 use crate::terrain::Terrain;
 
 /// Parameters of the walker. Lengths are joint-to-joint, masses per link.
@@ -125,6 +131,40 @@ pub fn foot_clearance(
     (a.y - terrain.height(a.x)).min(b.y - terrain.height(b.x)) - r
 }
 
+/// Number of joints, and of torques (the action dimension m).
+pub const JOINTS: usize = 6;
+
+/// Indices into the walker's state x = [q; q̇] (the [`RobotModel`] layout: torso x, height
+/// and angle, then the joint angles in [`joint`] order, then the velocities in the same order).
+pub mod state {
+    use super::JOINTS;
+    use crate::robots::root;
+
+    /// Generalized coordinates: the torso's three, then one per joint.
+    pub const DOFS: usize = root::DOFS + JOINTS;
+    /// The state dimension n.
+    pub const DIM: usize = 2 * DOFS;
+    /// Torso angle in the world, rad (counter-clockwise positive).
+    pub const TORSO_ANGLE: usize = root::ANGLE;
+    /// Torso angular velocity, rad/s.
+    pub const TORSO_ANGULAR_VELOCITY: usize = DOFS + root::ANGLE;
+    /// Torso centre height, m.
+    pub const TORSO_HEIGHT: usize = root::Y;
+
+    /// Angle of joint `j` (a [`super::joint`] index), rad.
+    pub const fn angle(j: usize) -> usize {
+        root::DOFS + j
+    }
+
+    /// Angular velocity of joint `j`, rad/s.
+    pub const fn velocity(j: usize) -> usize {
+        DOFS + root::DOFS + j
+    }
+}
+
+/// Hip angle of each leg in the nominal double stance, rad.
+const STANCE_HIP: f64 = 0.25;
+
 /// Joint indices (and action indices): hip, knee, ankle of leg `i`.
 pub mod joint {
     /// Hip of leg `i`.
@@ -138,6 +178,97 @@ pub mod joint {
     /// Ankle of leg `i`.
     pub const fn ankle(i: usize) -> usize {
         2 + 3 * i
+    }
+}
+
+impl Robot for WalkerParams {
+    fn validate(&self) -> Result<()> {
+        WalkerParams::validate(self)
+    }
+
+    fn model(&self) -> RobotModel {
+        WalkerParams::model(self)
+    }
+
+    /// 0.01 s.
+    fn default_dt(&self) -> f64 {
+        0.01
+    }
+
+    /// 500 (5 s at the default dt).
+    fn default_horizon(&self) -> usize {
+        500
+    }
+
+    fn default_cost(&self) -> CostParams {
+        CostParams::walker_default()
+    }
+
+    /// The walker has all of them.
+    fn supports(&self, _part: TaskPart) -> std::result::Result<(), &'static str> {
+        Ok(())
+    }
+
+    /// At rest in a double stance: leg 0 ahead, leg 1 behind, feet flat on flat ground.
+    fn nominal_state(&self) -> DVector<f64> {
+        let mut x = DVector::zeros(state::DIM);
+        let leg = self.thigh_length + self.shin_length;
+        x[state::TORSO_HEIGHT] =
+            self.torso_length / 2.0 + leg * STANCE_HIP.cos() + self.ankle_height + FOOT_RADIUS;
+        for (i, hip) in [(0, STANCE_HIP), (1, -STANCE_HIP)] {
+            x[state::angle(joint::hip(i))] = hip;
+            // feet flat: torso (0) + hip + knee (0) + ankle = 0
+            x[state::angle(joint::ankle(i))] = -hip;
+        }
+        x
+    }
+
+    /// Raises or lowers the walker so that its lower foot touches the ground, as it would
+    /// stand. A perturbation moves the feet off the ground (or into it); left in the air, the
+    /// walker drops onto whichever foot the perturbation made lower, and which foot that is
+    /// changes the whole gait that follows.
+    fn stand(&self, x: &mut DVector<f64>, model: &RobotModel, terrain: &Terrain) {
+        let poses = model.link_poses(&x.as_slice()[..model.state_dim() / 2]);
+        let lowest = (0..2)
+            .map(|leg| foot_clearance(model, terrain, &poses, leg))
+            .fold(f64::INFINITY, f64::min);
+        x[state::TORSO_HEIGHT] -= lowest;
+    }
+
+    /// Torso x. Its height is not invariant: gravity and the ground make it matter.
+    fn invariant_coordinates(&self) -> usize {
+        1
+    }
+
+    /// The torso centre went below `min_height` above the ground or tilted beyond
+    /// `max_torso_angle`.
+    fn fell(&self, min_height: f64, max_abs_angle: f64, bounds: &SuccessParams) -> bool {
+        min_height < bounds.min_height || max_abs_angle > bounds.max_torso_angle
+    }
+
+    fn fall_criterion(&self, bounds: &SuccessParams) -> Option<String> {
+        Some(format!(
+            "no fall (torso ≥ {} m above the ground, |torso angle| ≤ {} rad)",
+            bounds.min_height, bounds.max_torso_angle
+        ))
+    }
+
+    /// Where leg 1 stands, the two legs' joint angles and velocities are swapped and so are
+    /// their torques, so that the network always sees the stance leg first.
+    fn stance_mirror(&self, switch: usize, state_dim: usize) -> Option<Mirror> {
+        let mut state: Vec<usize> = (0..state_dim).collect();
+        let mut action: Vec<usize> = (0..JOINTS).collect();
+        for leg_joint in 0..3 {
+            let (a, b) = (joint::hip(0) + leg_joint, joint::hip(1) + leg_joint);
+            action.swap(a, b);
+            state.swap(state::angle(a), state::angle(b));
+            state.swap(state::velocity(a), state::velocity(b));
+        }
+        Some(Mirror { switch, state, action })
+    }
+
+    fn initialization(&self) -> Initialization {
+        Initialization::Demonstration
     }
 }
 

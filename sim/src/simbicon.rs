@@ -4,11 +4,10 @@
 //!
 //! The controller is a function of the state, u = g(x): a policy π(u|x) is fitted to its
 //! rollouts, and cannot reproduce torques that depend on anything the state does not hold.
-//! SIMBICON's state machine does: a timed `Lift` state and a remembered stance leg. Fitted to
-//! the nominal of `configs/walker-10.toml`'s initial trajectories (1200 pairs (x̂_t, û_t),
-//! 2000 iterations of the policy fit), a 10-unit network left 36% of the rms torque
-//! unexplained with that machine, and leaves 19% with this controller. Here both are read
-//! from x, by forward kinematics against the known ground profile ([`Simbicon::gait`]):
+//! SIMBICON's state machine does: a timed `Lift` state and a remembered stance leg. Here both
+//! are read from x, by forward kinematics against the known ground profile
+//! ([`Simbicon::gait`]); docs/sim.md has how much better a small network fits this controller
+//! than the timed machine:
 //! - stance leg s: of the feet within `contact_distance` of the ground, the one nearer
 //!   ξ − b, with ξ = p_com + τ v_com the capture point (x components) and b =
 //!   `capture_offset`; with neither foot down, the lower one. A swing foot that comes down
@@ -30,21 +29,19 @@
 //! controlled through the stance hip: τ_stance hip = −τ_torso − τ_swing hip (the hips'
 //! reaction torques on the torso sum to τ_torso).
 //!
-//! Gains. The PD torques are computed once per 0.01 s control step from the state at its
-//! start, so stiff gains make the discrete loop oscillate with period two. With hip, knee and
-//! torso gains of 300/30 the controller still walked, but every hip and knee torque flipped
-//! sign from one step to the next at ±100–150 N·m (rms |u_t+1 − u_t| 1.5 times rms |u|): a
-//! demonstration that no smooth state-feedback policy can reproduce, and that DDP tracking
-//! copied into the walker's initial trajectories. The defaults, 90/9, are the stiffest tried
-//! (75–300) that both walk on the five test grounds and keep the torques smooth between the
-//! stance leg's changes (`sim/tests/demo.rs` checks both, and that the torques are a
-//! function of the state).
+//! Gains. The PD torques are computed once per control step from the state at its start, so
+//! stiff gains make the discrete loop oscillate with period two: the torques then flip sign
+//! from one step to the next, a demonstration that no smooth state-feedback policy can
+//! reproduce and that DDP tracking copies into the walker's initial trajectories. The default
+//! gains are the stiffest that both walk on the test grounds and keep the torques smooth
+//! between the stance leg's changes (`sim/tests/demo.rs` checks both, and that the torques are
+//! a function of the state; docs/sim.md has the gains tried).
 
 use nalgebra::{DVector, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
-use crate::robots::walker::{self, joint, link};
+use crate::robots::walker::{self, JOINTS, joint, link, state};
 use crate::robots::{LinkPose, RobotModel};
 use crate::terrain::Terrain;
 
@@ -90,12 +87,8 @@ impl PhaseTargets {
 ///
 /// The structure (two target sets, world-frame torso and swing thigh, COM feedback on the
 /// swing hip) and the gains are SIMBICON's. The targets, `strike_distance`, `blend_width` and
-/// `capture_time` were found by the seeded random search of `examples/tune_demo.rs`
-/// (`SEED=1`: 10 s of walking on flat ground and on eight seeded 10° terrains, at 0.6 m/s),
-/// then refined by a local random search around that point (steps of 4–10% of each range)
-/// scored by |distance − 10 m| over 10 s and |distance − 3 m| over the first 3 s, on the
-/// same grounds plus four flat starts perturbed as in `configs/walker-10.toml`. The
-/// defaults walk at 0.9–1.2 m/s on all thirteen.
+/// `capture_time` come from the seeded random search of `examples/tune_demo.rs` and a local
+/// search around its result (docs/sim.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimbiconParams {
@@ -115,7 +108,8 @@ pub struct SimbiconParams {
     pub strike: PhaseTargets,
     /// Torso world angle target (negative leans forward). Default −0.032.
     pub torso_angle: f64,
-    /// Hip PD stiffness (swing thigh in the world frame). Default 90 (see the gains note above).
+    /// Hip PD stiffness (swing thigh in the world frame). Default 90 (see the module's note on
+    /// gains).
     pub kp_hip: f64,
     /// Hip damping gain. Default 9.
     pub kd_hip: f64,
@@ -139,23 +133,13 @@ pub struct SimbiconParams {
     /// ankles, so that a walker at rest between its feet stands on the back one and falls
     /// forward. Default 0.064.
     pub capture_offset: f64,
-    /// Removed: the timed state machine's `Lift` duration, s. Run directories written before
-    /// the gait was read from the state hold its default, 0.253; that value is read (and has
-    /// no effect) so that they still load, and any other value is an error.
-    #[serde(skip_serializing)]
-    pub lift_duration: Option<f64>,
-    /// Removed: the timed state machine's longest step, s. As for `lift_duration`, only its
-    /// old default 0.8 is read.
-    #[serde(skip_serializing)]
-    pub max_step_duration: Option<f64>,
     /// A foot touches the ground when its lowest point is within this of the ground, m.
     /// Default 0.01.
     pub contact_distance: f64,
     /// If set, the swing ankle's torque is not its PD's but this value minus the stance
     /// ankle's torque (after the limits), N·m: the two ankle torques always sum to it, so the
     /// torques stay in one fixed 5-dimensional affine subspace, the kind a policy with 5
-    /// hidden units can act in. Default none. With −10 the demonstration still walks on the
-    /// four starts of `configs/walker-5.toml` (0.82–0.91 m/s; docs/sim.md).
+    /// hidden units can act in. Default none (docs/sim.md, "Why 5 units fall").
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ankle_torque_sum: Option<f64>,
 }
@@ -194,8 +178,6 @@ impl Default for SimbiconParams {
             kd_torso: 9.0,
             capture_time: 0.074,
             capture_offset: 0.064,
-            lift_duration: None,
-            max_step_duration: None,
             contact_distance: 0.01,
             ankle_torque_sum: None,
         }
@@ -253,18 +235,6 @@ impl SimbiconParams {
                 return Err(invalid(name, "must be finite"));
             }
         }
-        for (name, v, old_default) in [
-            ("demo.lift_duration", self.lift_duration, 0.253),
-            ("demo.max_step_duration", self.max_step_duration, 0.8),
-        ] {
-            if v.is_some_and(|v| v != old_default) {
-                return Err(invalid(
-                    name,
-                    "removed: the step's phase is read from the state (strike_distance, \
-                     blend_width, capture_time, capture_offset)",
-                ));
-            }
-        }
         Ok(())
     }
 }
@@ -306,7 +276,7 @@ impl Simbicon {
     /// A controller for the walker on `terrain`.
     pub fn new(params: SimbiconParams, model: RobotModel, terrain: Terrain) -> Result<Self> {
         params.validate()?;
-        if model.name != "walker" || model.state_dim() != 18 {
+        if model.name != "walker" || model.state_dim() != state::DIM {
             return Err(invalid("demo", "the SIMBICON controller drives the 7-link walker only"));
         }
         Ok(Self { params, model, terrain, last_stance: None, steps: 0 })
@@ -333,8 +303,8 @@ impl Simbicon {
     pub fn gait(&self, x: &DVector<f64>) -> Gait {
         let x = x.as_slice();
         let p = &self.params;
-        let poses = self.model.link_poses(&x[..9]);
-        let com = self.model.center_of_mass(&x[..9]);
+        let poses = self.model.link_poses(&x[..state::DOFS]);
+        let com = self.model.center_of_mass(&x[..state::DOFS]);
         let xi = com.x + p.capture_time * self.model.center_of_mass_velocity(x).x;
         let clearance =
             [0, 1].map(|leg| walker::foot_clearance(&self.model, &self.terrain, &poses, leg));
@@ -370,13 +340,13 @@ impl Simbicon {
         let x = x.as_slice();
         let p = &self.params;
         let (s, w) = (gait.stance, 1 - gait.stance);
-        let q = |j: usize| x[3 + j];
-        let qd = |j: usize| x[12 + j];
-        let (torso, torso_w) = (x[2], x[11]);
+        let q = |j: usize| x[state::angle(j)];
+        let qd = |j: usize| x[state::velocity(j)];
+        let (torso, torso_w) = (x[state::TORSO_ANGLE], x[state::TORSO_ANGULAR_VELOCITY]);
         let com_v = self.model.center_of_mass_velocity(x);
-        let poses = self.model.link_poses(&x[..9]);
+        let poses = self.model.link_poses(&x[..state::DOFS]);
         let targets = p.lift.blend(&p.strike, gait.strike);
-        let mut u = DVector::zeros(6);
+        let mut u = DVector::zeros(JOINTS);
 
         // Swing hip: thigh world angle φ = torso + hip.
         let phi_target = targets.swing_hip + targets.c_d * gait.d + targets.c_v * com_v.x;
