@@ -3,8 +3,8 @@
 use cgps_core::Split;
 use nalgebra::DVector;
 
-use crate::simbicon::Simbicon;
 use crate::error::Result;
+use crate::simbicon::Simbicon;
 use crate::task::Task;
 
 /// States x_0..x_{T−1} and actions u_0..u_{T−1} of a controller rollout.
