@@ -7,6 +7,7 @@ mod common;
 use std::process::Command;
 
 use cgps_core::Split;
+use cgps_sim::robots::Robot;
 use cgps_sim::{RobotDynamics, SwimmerParams, Terrain};
 use nalgebra::DVector;
 

@@ -2,6 +2,7 @@
 //! relative change between step sizes ε and 10ε is below 1e-4 (with f32 it was 100×).
 
 use cgps_core::linearize::{FdMethod, FdParams, linearize};
+use cgps_sim::robots::Robot;
 use cgps_sim::{RobotDynamics, SwimmerParams, Terrain, WalkerParams};
 use nalgebra::{DMatrix, DVector};
 

@@ -5,6 +5,7 @@
 mod common;
 
 use cgps_core::{Dynamics, Split};
+use cgps_sim::robots::Robot;
 use cgps_sim::{PushSpec, RobotDynamics, SwimmerParams, TaskSpec, Terrain};
 use nalgebra::DVector;
 use rayon::prelude::*;

@@ -7,6 +7,7 @@ use cgps_core::Split;
 use cgps_sim::render::{
     RenderOptions, Strip, filmstrip, filmstrip_animated, pose_stride, svg_animated, svg_still,
 };
+use cgps_sim::robots::Robot;
 use cgps_sim::{PushSpec, RobotDynamics, SwimmerParams, Task, Terrain};
 use nalgebra::DVector;
 

@@ -64,12 +64,73 @@ impl Default for SwimmerParams {
 }
 
 impl Robot for SwimmerParams {
+    /// Checks every documented range; errors name the field under `robot`.
     fn validate(&self) -> Result<()> {
-        SwimmerParams::validate(self)
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !(2..=10).contains(&self.links) {
+            return Err(invalid("robot.links", format!("must be in 2..=10, got {}", self.links)));
+        }
+        for (name, v) in [
+            ("robot.link_length", self.link_length),
+            ("robot.link_radius", self.link_radius),
+            ("robot.link_mass", self.link_mass),
+            ("robot.joint_limit", self.joint_limit),
+            ("robot.torque_limit", self.torque_limit),
+            ("robot.drag_normal", self.drag_normal),
+        ] {
+            if !pos(v) {
+                return Err(invalid(name, format!("must be finite and > 0, got {v}")));
+            }
+        }
+        if !(self.drag_tangential.is_finite() && self.drag_tangential >= 0.0) {
+            return Err(invalid("robot.drag_tangential", "must be finite and >= 0"));
+        }
+        if !(self.armature.is_finite() && self.armature >= 0.0) {
+            return Err(invalid("robot.armature", "must be finite and >= 0"));
+        }
+        if self.joint_limit >= std::f64::consts::PI {
+            return Err(invalid("robot.joint_limit", "must be below π"));
+        }
+        if !(1..=16).contains(&self.solver_iterations) {
+            return Err(invalid("robot.solver_iterations", "must be in 1..=16"));
+        }
+        Ok(())
     }
 
     fn model(&self) -> RobotModel {
-        SwimmerParams::model(self)
+        let half = self.link_length / 2.0;
+        let links = (0..self.links)
+            .map(|i| LinkModel {
+                name: format!("link{i}"),
+                length: self.link_length,
+                radius: self.link_radius,
+                mass: self.link_mass,
+                axis: LinkAxis::X,
+            })
+            .collect();
+        let joints = (1..self.links)
+            .map(|i| JointModel {
+                name: format!("joint{}", i - 1),
+                parent: i - 1,
+                child: i,
+                anchor_parent: [-half, 0.0],
+                anchor_child: [half, 0.0],
+                limits: [-self.joint_limit, self.joint_limit],
+                torque_limit: self.torque_limit,
+                armature: self.armature,
+                damping: 0.0,
+            })
+            .collect();
+        RobotModel {
+            name: "swimmer".into(),
+            links,
+            joints,
+            gravity: [0.0, 0.0],
+            drag: Some(DragModel { normal: self.drag_normal, tangential: self.drag_tangential }),
+            ground_contact: false,
+            friction: 0.0,
+            solver_iterations: self.solver_iterations,
+        }
     }
 
     /// 0.05 s.
@@ -124,77 +185,5 @@ impl Robot for SwimmerParams {
 
     fn initialization(&self) -> Initialization {
         Initialization::TravellingWave
-    }
-}
-
-impl SwimmerParams {
-    /// Checks every documented range; errors name the field under `robot`.
-    pub fn validate(&self) -> Result<()> {
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !(2..=10).contains(&self.links) {
-            return Err(invalid("robot.links", format!("must be in 2..=10, got {}", self.links)));
-        }
-        for (name, v) in [
-            ("robot.link_length", self.link_length),
-            ("robot.link_radius", self.link_radius),
-            ("robot.link_mass", self.link_mass),
-            ("robot.joint_limit", self.joint_limit),
-            ("robot.torque_limit", self.torque_limit),
-            ("robot.drag_normal", self.drag_normal),
-        ] {
-            if !pos(v) {
-                return Err(invalid(name, format!("must be finite and > 0, got {v}")));
-            }
-        }
-        if !(self.drag_tangential.is_finite() && self.drag_tangential >= 0.0) {
-            return Err(invalid("robot.drag_tangential", "must be finite and >= 0"));
-        }
-        if !(self.armature.is_finite() && self.armature >= 0.0) {
-            return Err(invalid("robot.armature", "must be finite and >= 0"));
-        }
-        if self.joint_limit >= std::f64::consts::PI {
-            return Err(invalid("robot.joint_limit", "must be below π"));
-        }
-        if !(1..=16).contains(&self.solver_iterations) {
-            return Err(invalid("robot.solver_iterations", "must be in 1..=16"));
-        }
-        Ok(())
-    }
-
-    /// The kinematic tree.
-    pub fn model(&self) -> RobotModel {
-        let half = self.link_length / 2.0;
-        let links = (0..self.links)
-            .map(|i| LinkModel {
-                name: format!("link{i}"),
-                length: self.link_length,
-                radius: self.link_radius,
-                mass: self.link_mass,
-                axis: LinkAxis::X,
-            })
-            .collect();
-        let joints = (1..self.links)
-            .map(|i| JointModel {
-                name: format!("joint{}", i - 1),
-                parent: i - 1,
-                child: i,
-                anchor_parent: [-half, 0.0],
-                anchor_child: [half, 0.0],
-                limits: [-self.joint_limit, self.joint_limit],
-                torque_limit: self.torque_limit,
-                armature: self.armature,
-                damping: 0.0,
-            })
-            .collect();
-        RobotModel {
-            name: "swimmer".into(),
-            links,
-            joints,
-            gravity: [0.0, 0.0],
-            drag: Some(DragModel { normal: self.drag_normal, tangential: self.drag_tangential }),
-            ground_contact: false,
-            friction: 0.0,
-            solver_iterations: self.solver_iterations,
-        }
     }
 }

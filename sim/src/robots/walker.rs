@@ -182,99 +182,8 @@ pub mod joint {
 }
 
 impl Robot for WalkerParams {
-    fn validate(&self) -> Result<()> {
-        WalkerParams::validate(self)
-    }
-
-    fn model(&self) -> RobotModel {
-        WalkerParams::model(self)
-    }
-
-    /// 0.01 s.
-    fn default_dt(&self) -> f64 {
-        0.01
-    }
-
-    /// 500 (5 s at the default dt).
-    fn default_horizon(&self) -> usize {
-        500
-    }
-
-    fn default_cost(&self) -> CostParams {
-        CostParams::walker_default()
-    }
-
-    /// The walker has all of them.
-    fn supports(&self, _part: TaskPart) -> std::result::Result<(), &'static str> {
-        Ok(())
-    }
-
-    /// At rest in a double stance: leg 0 ahead, leg 1 behind, feet flat on flat ground.
-    fn nominal_state(&self) -> DVector<f64> {
-        let mut x = DVector::zeros(state::DIM);
-        let leg = self.thigh_length + self.shin_length;
-        x[state::TORSO_HEIGHT] =
-            self.torso_length / 2.0 + leg * STANCE_HIP.cos() + self.ankle_height + FOOT_RADIUS;
-        for (i, hip) in [(0, STANCE_HIP), (1, -STANCE_HIP)] {
-            x[state::angle(joint::hip(i))] = hip;
-            // feet flat: torso (0) + hip + knee (0) + ankle = 0
-            x[state::angle(joint::ankle(i))] = -hip;
-        }
-        x
-    }
-
-    /// Raises or lowers the walker so that its lower foot touches the ground, as it would
-    /// stand. A perturbation moves the feet off the ground (or into it); left in the air, the
-    /// walker drops onto whichever foot the perturbation made lower, and which foot that is
-    /// changes the whole gait that follows.
-    fn stand(&self, x: &mut DVector<f64>, model: &RobotModel, terrain: &Terrain) {
-        let poses = model.link_poses(&x.as_slice()[..model.state_dim() / 2]);
-        let lowest = (0..2)
-            .map(|leg| foot_clearance(model, terrain, &poses, leg))
-            .fold(f64::INFINITY, f64::min);
-        x[state::TORSO_HEIGHT] -= lowest;
-    }
-
-    /// Torso x. Its height is not invariant: gravity and the ground make it matter.
-    fn invariant_coordinates(&self) -> usize {
-        1
-    }
-
-    /// The torso centre went below `min_height` above the ground or tilted beyond
-    /// `max_torso_angle`.
-    fn fell(&self, min_height: f64, max_abs_angle: f64, bounds: &SuccessParams) -> bool {
-        min_height < bounds.min_height || max_abs_angle > bounds.max_torso_angle
-    }
-
-    fn fall_criterion(&self, bounds: &SuccessParams) -> Option<String> {
-        Some(format!(
-            "no fall (torso ≥ {} m above the ground, |torso angle| ≤ {} rad)",
-            bounds.min_height, bounds.max_torso_angle
-        ))
-    }
-
-    /// Where leg 1 stands, the two legs' joint angles and velocities are swapped and so are
-    /// their torques, so that the network always sees the stance leg first.
-    fn stance_mirror(&self, switch: usize, state_dim: usize) -> Option<Mirror> {
-        let mut state: Vec<usize> = (0..state_dim).collect();
-        let mut action: Vec<usize> = (0..JOINTS).collect();
-        for leg_joint in 0..3 {
-            let (a, b) = (joint::hip(0) + leg_joint, joint::hip(1) + leg_joint);
-            action.swap(a, b);
-            state.swap(state::angle(a), state::angle(b));
-            state.swap(state::velocity(a), state::velocity(b));
-        }
-        Some(Mirror { switch, state, action })
-    }
-
-    fn initialization(&self) -> Initialization {
-        Initialization::Demonstration
-    }
-}
-
-impl WalkerParams {
     /// Checks every documented range; errors name the field under `robot`.
-    pub fn validate(&self) -> Result<()> {
+    fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("robot.torso_length", self.torso_length),
             ("robot.torso_mass", self.torso_mass),
@@ -321,17 +230,8 @@ impl WalkerParams {
         Ok(())
     }
 
-    /// Height of the torso centre above flat ground when standing straight with flat feet, m.
-    pub fn standing_height(&self) -> f64 {
-        self.torso_length / 2.0
-            + self.thigh_length
-            + self.shin_length
-            + self.ankle_height
-            + FOOT_RADIUS
-    }
-
-    /// The kinematic tree: torso (root), then thigh, shin, foot of leg 0, then of leg 1.
-    pub fn model(&self) -> RobotModel {
+    /// Torso (root), then thigh, shin, foot of leg 0, then of leg 1.
+    fn model(&self) -> RobotModel {
         let capsule = |name: &str, length: f64, radius: f64, mass: f64, axis| LinkModel {
             name: name.into(),
             length,
@@ -417,5 +317,97 @@ impl WalkerParams {
             friction: self.friction,
             solver_iterations: self.solver_iterations,
         }
+    }
+
+    /// 0.01 s.
+    fn default_dt(&self) -> f64 {
+        0.01
+    }
+
+    /// 500 (5 s at the default dt).
+    fn default_horizon(&self) -> usize {
+        500
+    }
+
+    fn default_cost(&self) -> CostParams {
+        CostParams::walker_default()
+    }
+
+    /// The walker has all of them.
+    fn supports(&self, _part: TaskPart) -> std::result::Result<(), &'static str> {
+        Ok(())
+    }
+
+    /// At rest in a double stance: leg 0 ahead, leg 1 behind, feet flat on flat ground.
+    fn nominal_state(&self) -> DVector<f64> {
+        let mut x = DVector::zeros(state::DIM);
+        let leg = self.thigh_length + self.shin_length;
+        x[state::TORSO_HEIGHT] =
+            self.torso_length / 2.0 + leg * STANCE_HIP.cos() + self.ankle_height + FOOT_RADIUS;
+        for (i, hip) in [(0, STANCE_HIP), (1, -STANCE_HIP)] {
+            x[state::angle(joint::hip(i))] = hip;
+            // feet flat: torso (0) + hip + knee (0) + ankle = 0
+            x[state::angle(joint::ankle(i))] = -hip;
+        }
+        x
+    }
+
+    /// Raises or lowers the walker so that its lower foot touches the ground, as it would
+    /// stand. A perturbation moves the feet off the ground (or into it); left in the air, the
+    /// walker drops onto whichever foot the perturbation made lower, and which foot that is
+    /// changes the whole gait that follows.
+    fn stand(&self, x: &mut DVector<f64>, model: &RobotModel, terrain: &Terrain) {
+        let poses = model.link_poses(&x.as_slice()[..model.state_dim() / 2]);
+        let lowest = (0..2)
+            .map(|leg| foot_clearance(model, terrain, &poses, leg))
+            .fold(f64::INFINITY, f64::min);
+        x[state::TORSO_HEIGHT] -= lowest;
+    }
+
+    /// Torso x. Its height is not invariant: gravity and the ground make it matter.
+    fn invariant_coordinates(&self) -> usize {
+        1
+    }
+
+    /// The torso centre went below `min_height` above the ground or tilted beyond
+    /// `max_torso_angle`.
+    fn fell(&self, min_height: f64, max_abs_angle: f64, bounds: &SuccessParams) -> bool {
+        min_height < bounds.min_height || max_abs_angle > bounds.max_torso_angle
+    }
+
+    fn fall_criterion(&self, bounds: &SuccessParams) -> Option<String> {
+        Some(format!(
+            "no fall (torso ≥ {} m above the ground, |torso angle| ≤ {} rad)",
+            bounds.min_height, bounds.max_torso_angle
+        ))
+    }
+
+    /// Where leg 1 stands, the two legs' joint angles and velocities are swapped and so are
+    /// their torques, so that the network always sees the stance leg first.
+    fn stance_mirror(&self, switch: usize, state_dim: usize) -> Option<Mirror> {
+        let mut state: Vec<usize> = (0..state_dim).collect();
+        let mut action: Vec<usize> = (0..JOINTS).collect();
+        for leg_joint in 0..3 {
+            let (a, b) = (joint::hip(0) + leg_joint, joint::hip(1) + leg_joint);
+            action.swap(a, b);
+            state.swap(state::angle(a), state::angle(b));
+            state.swap(state::velocity(a), state::velocity(b));
+        }
+        Some(Mirror { switch, state, action })
+    }
+
+    fn initialization(&self) -> Initialization {
+        Initialization::Demonstration
+    }
+}
+
+impl WalkerParams {
+    /// Height of the torso centre above flat ground when standing straight with flat feet, m.
+    pub fn standing_height(&self) -> f64 {
+        self.torso_length / 2.0
+            + self.thigh_length
+            + self.shin_length
+            + self.ankle_height
+            + FOOT_RADIUS
     }
 }
