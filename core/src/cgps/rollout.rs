@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::cost::{Cost, trajectory_cost};
+use crate::cost::trajectory_cost;
 use crate::error::Result;
 use crate::policy::GaussianMlpPolicy;
 use crate::policy_linearization::PolicyLinearization;
