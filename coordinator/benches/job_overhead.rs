@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 use cgps_coordinator::scheduler::Scheduler;
-use cgps_core::cgps::{TrajectoryJob, TrajectoryResult};
+use cgps_core::cgps::{TrajectoryResult, ValidJob};
 use cgps_proto::pb;
 use cgps_worker::JobRunner;
 use common::{
@@ -51,9 +51,9 @@ fn median_of<T>(reps: usize, mut f: impl FnMut() -> T) -> f64 {
 }
 
 /// Each step of one job's path through the conversions, timed on this thread.
-fn steps(job: &TrajectoryJob) -> Vec<(&'static str, f64)> {
+fn steps(job: &ValidJob) -> Vec<(&'static str, f64)> {
     let reps = 15;
-    let wire_job = pb::TrajectoryJob::from(job);
+    let wire_job = pb::TrajectoryJob::try_from(&**job).expect("encodes");
     // Decoded from a shared buffer, as tonic hands the decoder a received message.
     let job_bytes = prost::bytes::Bytes::from(wire_job.encode_to_vec());
     let echo = EchoRunner { sleep: std::time::Duration::ZERO };
@@ -64,12 +64,12 @@ fn steps(job: &TrajectoryJob) -> Vec<(&'static str, f64)> {
     let received_job = pb::TrajectoryJob::decode(job_bytes.clone()).expect("decodes");
     let received_result = pb::TrajectoryResult::decode(result_bytes.clone()).expect("decodes");
     vec![
-        ("job: core -> pb", median_of(reps, || pb::TrajectoryJob::from(job))),
+        ("job: core -> pb", median_of(reps, || pb::TrajectoryJob::try_from(&**job))),
         ("job: pb encode", median_of(reps, || wire_job.encode_to_vec())),
         ("job: pb decode", median_of(reps, || pb::TrajectoryJob::decode(job_bytes.clone()))),
         (
             "job: pb -> core, checked",
-            median_of(reps, || TrajectoryJob::try_from(received_job.clone()))
+            median_of(reps, || ValidJob::try_from(received_job.clone()))
                 - median_of(reps, || received_job.clone()),
         ),
         ("echo (bench stand-in)", median_of(reps, || echo.run("{}", job))),
@@ -239,7 +239,9 @@ fn main() {
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
     rt.block_on(async {
         let (q, policy) = (walker_q(0), walker_policy());
-        let job_bytes = pb::TrajectoryJob::from(&walker_job(0, 0, &q, &policy)).encoded_len();
+        let job_bytes = pb::TrajectoryJob::try_from(&*walker_job(0, 0, &q, &policy))
+            .expect("encodes")
+            .encoded_len();
         let (scheduler, stop) = scheduler_with_workers(1, Duration::ZERO).await;
         let local = measure(&scheduler, &["self".into()]).await;
         let _ = stop.send(true);

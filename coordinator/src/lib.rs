@@ -39,7 +39,7 @@ pub use error::CoordinatorError;
 pub use events::{EventKind, RunEvent, RunState};
 pub use registry::RunRegistry;
 pub use run::RunHandle;
-pub use run_config::RunConfig;
+pub use run_config::{ConfigError, RunConfig};
 pub use server::run_coordinator;
 pub use settings::CoordinatorSettings;
 pub use workers::WorkerPool;

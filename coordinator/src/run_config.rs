@@ -1,8 +1,8 @@
 //! `RunConfig`: the TOML run config `{ task, cgps, output }`, parsed so that every error names
 //! the field by its path (`cgps.duals.eta`, `task.horizon`).
 
+use cgps_core::CoreError;
 use cgps_core::cgps::CgpsConfig;
-use cgps_proto::FieldError;
 use cgps_sim::TaskSpec;
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +44,24 @@ fn merge_under(table: &mut toml::Table, defaults: toml::Table) {
     }
 }
 
+/// A run config that cannot be used, naming the field by its path in the config
+/// (`config.cgps.duals.eta`). The API answers it as `INVALID_ARGUMENT` with a
+/// `google.rpc.BadRequest` violation of that field; the command line prints it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct ConfigError {
+    /// The field's path, dot-separated, starting with `config`.
+    pub field: String,
+    /// Why it was rejected.
+    pub reason: String,
+}
+
+impl ConfigError {
+    fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self { field: field.into(), reason: reason.into() }
+    }
+}
+
 /// What `cgps train` writes besides the policy; ignored by a standalone coordinator.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -77,9 +95,9 @@ impl RunConfig {
     /// Parses and validates a TOML run config. Fields the config leaves out take its robot's
     /// validated defaults ([`robot_defaults`]), then the library's. The error's field is
     /// `config.<path>`.
-    pub fn parse(text: &str) -> Result<Self, FieldError> {
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
         let mut table: toml::Table =
-            toml::from_str(text).map_err(|e| FieldError::new("config", e.message().to_string()))?;
+            toml::from_str(text).map_err(|e| ConfigError::new("config", e.message()))?;
         if let Some(defaults) = robot_defaults(&table) {
             merge_under(&mut table, defaults);
         }
@@ -90,21 +108,26 @@ impl RunConfig {
             } else {
                 format!("config.{path}")
             };
-            FieldError::new(field, e.into_inner().message().to_string())
+            ConfigError::new(field, e.into_inner().message())
         })?;
         config.validate()?;
         Ok(config)
     }
 
     /// Checks the task and the algorithm's parameters.
-    pub fn validate(&self) -> Result<(), FieldError> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         self.task.validate().map_err(|e| match &e {
             cgps_sim::SimError::InvalidParameter { name, .. } => {
-                FieldError::new(format!("config.task.{name}"), e.to_string())
+                ConfigError::new(format!("config.task.{name}"), e.to_string())
             }
-            _ => FieldError::new("config.task", e.to_string()),
+            _ => ConfigError::new("config.task", e.to_string()),
         })?;
-        self.cgps.validate().map_err(|e| FieldError::from_core("config.cgps", &e))?;
+        self.cgps.validate().map_err(|e| match &e {
+            CoreError::InvalidParameter { name, .. } => {
+                ConfigError::new(format!("config.cgps.{name}"), e.to_string())
+            }
+            _ => ConfigError::new("config.cgps", e.to_string()),
+        })?;
         Ok(())
     }
 

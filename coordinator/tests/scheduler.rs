@@ -12,7 +12,9 @@ use cgps_coordinator::CoordinatorError;
 use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
-use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
+use cgps_core::cgps::{
+    JobTimings, JobWork, OptimizeWork, TrajectoryJob, TrajectoryResult, ValidJob,
+};
 use cgps_proto::client::ClientOptions;
 use cgps_proto::pb;
 use cgps_testkit::trajectories::smooth_q;
@@ -40,7 +42,7 @@ struct TestRunner {
 }
 
 impl JobRunner for TestRunner {
-    fn run(&self, _spec: &str, job: &TrajectoryJob) -> Result<TrajectoryResult, JobError> {
+    fn run(&self, _spec: &str, job: &ValidJob) -> Result<TrajectoryResult, JobError> {
         self.calls.fetch_add(1, Ordering::SeqCst);
         let iteration = match self.answer {
             Answer::InvalidTask => return Err(JobError::InvalidTask("no such robot".into())),
@@ -71,25 +73,23 @@ impl JobRunner for TestRunner {
     }
 }
 
-fn job(condition: usize) -> TrajectoryJob {
-    let t = 3;
-    let q = smooth_q(t, 2, 1, 0.0);
-    TrajectoryJob {
+fn job(condition: usize) -> ValidJob {
+    let q = smooth_q(3, 2, 1, 0.0);
+    ValidJob::try_from(TrajectoryJob {
         iteration: 4,
         condition,
         seed: 1,
-        algorithm: Algorithm::Cgps,
         q,
-        policy: None,
-        lambda: vec![1.0; t],
-        cost_scale: 1.0,
-        inner_iterations: 1,
-        samples: 2,
-        sample_source: Default::default(),
-        traj_opt: Default::default(),
-        rollouts: 0,
-        baselines: Default::default(),
-    }
+        work: JobWork::Optimize(OptimizeWork {
+            constraint: None,
+            cost_scale: 1.0,
+            iterations: 1,
+            samples: 2,
+            sample_source: Default::default(),
+            traj_opt: Default::default(),
+        }),
+    })
+    .expect("a valid job")
 }
 
 async fn setup(
@@ -200,7 +200,7 @@ async fn a_worker_busy_with_a_dead_coordinators_job_is_waited_for() {
     let request = pb::OptimizeTrajectoryRequest {
         key: Some(pb::JobKey { run_id: "old".into(), iteration: 4, condition: 1, attempt: 0 }),
         task_spec_json: "{}".into(),
-        job: Some((&job(1)).into()),
+        job: Some(pb::TrajectoryJob::try_from(&*job(1)).expect("encodes")),
     };
     let orphan = tokio::spawn(async move { orphan_client.optimize_trajectory(request).await });
     let started = std::time::Instant::now();

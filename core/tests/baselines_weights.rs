@@ -1,8 +1,8 @@
 //! The baselines' sample weights on hand-computed cases.
 
-use cgps_core::cgps::baselines::{
-    Rollout, cwr_training_set, cwr_weights, dagger_label, dagger_weight,
-};
+use cgps_core::cgps::Rollout;
+use cgps_core::cgps::methods::cost_weighted_regression::{cwr_training_set, cwr_weights};
+use cgps_core::cgps::methods::dagger::{dagger_label, dagger_weight};
 use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
 use nalgebra::{DMatrix, DVector, dmatrix, dvector};
 

@@ -4,9 +4,9 @@
 
 use cgps_core::cgps::{Algorithm, Cgps, CgpsConfig, IterationRecord, run_in_process};
 use cgps_core::problem::{Problem, Split};
+use cgps_core::trajectory_cost;
 use cgps_core::{ilqg, sampling};
 use cgps_testkit::point_mass::{HORIZON, PointMassTask, initial_trajectories};
-use cgps_core::trajectory_cost;
 use nalgebra::DVector;
 
 fn config(algorithm: Algorithm, iterations: u64) -> CgpsConfig {

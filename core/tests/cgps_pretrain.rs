@@ -43,7 +43,7 @@ fn params() -> FitParams {
 fn the_pretrained_policy_fits_the_data_and_goes_into_iteration_zero() {
     let mut cgps = fresh();
     assert!(cgps.policy().is_none());
-    assert!(cgps.jobs().expect("jobs").iter().all(|j| j.policy.is_none()));
+    assert!(cgps.jobs().expect("jobs").iter().all(|j| j.policy().is_none()));
 
     let mut cgps = fresh();
     let (data, gain) = controller_data();
@@ -60,7 +60,7 @@ fn the_pretrained_policy_fits_the_data_and_goes_into_iteration_zero() {
     }
     let jobs = cgps.jobs().expect("jobs");
     for job in &jobs {
-        assert_eq!(job.policy.as_ref().map(|p| p.params()), Some(policy.params()));
+        assert_eq!(job.policy().map(|p| p.params()), Some(policy.params()));
     }
 
     // The same data and seed give the same weights, bit for bit.

@@ -1,7 +1,7 @@
 //! q's tube (`[cgps.tube]`): which samples stay in the policy fit and the KL estimates,
 //! checked on hand-computed distances, and its effect on a CGPS run.
 
-use cgps_core::cgps::tube::{TubeParams, in_tube};
+use cgps_core::cgps::methods::tube::{TubeParams, in_tube};
 use cgps_core::cgps::{Cgps, CgpsConfig, run_in_process};
 use cgps_core::error::CoreError;
 use cgps_core::sampling::SampleSource;

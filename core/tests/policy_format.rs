@@ -1,8 +1,11 @@
-//! The versioned policy format: bitwise round trips, and load errors that name the problem.
+//! The versioned policy format: bitwise round trips, and load errors that name the problem;
+//! the parts every decoder builds, checked by one function that names the bad field.
 
-use cgps_core::CoreError;
-use cgps_core::policy::{GaussianMlpPolicy, POLICY_FORMAT_VERSION, PolicyConfig};
+use cgps_core::policy::{
+    GaussianMlpPolicy, LayerParts, Mirror, POLICY_FORMAT_VERSION, PolicyConfig, PolicyParts,
+};
 use cgps_core::rng::{StreamPurpose, stream};
+use cgps_core::{CoreError, PolicyLinearization};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng as _;
 
@@ -137,4 +140,55 @@ fn policy_rejects_bad_construction_and_parameters() {
     assert!(matches!(p.set_params(&nan), Err(CoreError::NonFinite { .. })));
     assert!(p.set_sigma_diag(DVector::from_vec(vec![1.0, 0.0])).is_err());
     assert_eq!(p, before, "rejected updates leave the policy unchanged");
+}
+
+#[test]
+fn from_parts_names_the_bad_field_by_its_path() {
+    let good = policy();
+    let file: serde_json::Value = serde_json::from_slice(&good.to_bytes()).expect("json");
+    let layers = file["layers"]
+        .as_array()
+        .expect("layers")
+        .iter()
+        .map(|l| LayerParts {
+            rows: l["rows"].as_u64().expect("rows") as usize,
+            cols: l["cols"].as_u64().expect("cols") as usize,
+            weight: serde_json::from_value(l["weight"].clone()).expect("weight"),
+            bias: serde_json::from_value(l["bias"].clone()).expect("bias"),
+        })
+        .collect();
+    let floats = |k: &str| -> Vec<f64> { serde_json::from_value(file[k].clone()).expect(k) };
+    let parts = PolicyParts {
+        state_dim: good.state_dim(),
+        action_dim: good.action_dim(),
+        input_indices: good.input_indices().to_vec(),
+        input_mean: floats("input_mean"),
+        input_std: floats("input_std"),
+        layers,
+        sigma: floats("sigma"),
+        min_std: good.min_std(),
+        mirror: None,
+    };
+    assert_eq!(GaussianMlpPolicy::from_parts(parts.clone()).expect("the saved parts"), good);
+    let field_of = |edit: &dyn Fn(&mut PolicyParts)| {
+        let mut p = parts.clone();
+        edit(&mut p);
+        match GaussianMlpPolicy::from_parts(p) {
+            Err(CoreError::InvalidParameter { name, .. }) => name,
+            other => panic!("expected an invalid parameter, got {other:?}"),
+        }
+    };
+    assert_eq!(field_of(&|p| p.sigma[1] = -1.0), "sigma[1]");
+    assert_eq!(
+        field_of(&|p| {
+            p.input_std.pop();
+        }),
+        "input_std"
+    );
+    assert_eq!(field_of(&|p| p.layers[1].bias[0] = f64::NAN), "layers[1].bias[0]");
+    assert_eq!(field_of(&|p| p.layers[1].cols += 1), "layers[1]");
+    assert_eq!(field_of(&|p| p.input_indices[0] = 99), "input_indices");
+    assert_eq!(field_of(&|p| p.min_std = 0.0), "min_std");
+    let swap = Mirror { switch: 0, state: vec![0, 2, 1, 3, 4, 5], action: vec![0, 0] };
+    assert_eq!(field_of(&|p| p.mirror = Some(swap.clone())), "mirror.action");
 }

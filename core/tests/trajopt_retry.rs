@@ -5,9 +5,9 @@
 use cgps_core::Dynamics;
 use cgps_core::error::Result;
 use cgps_core::rng::{self, StreamPurpose};
+use cgps_core::trajectory_cost;
 use cgps_core::trajopt::{self, TrajOptParams};
 use cgps_testkit::costs::QuadCost;
-use cgps_core::trajectory_cost;
 use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
 

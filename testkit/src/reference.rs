@@ -2,7 +2,6 @@
 //! the finite-horizon LQR Riccati recursion, the covariance a linear-Gaussian controller
 //! propagates through linear dynamics, and a trajectory's total cost.
 
-use cgps_core::Cost;
 use nalgebra::{DMatrix, DVector};
 
 use crate::costs::QuadCost;
@@ -74,4 +73,3 @@ pub fn closed_loop_covariances(
     }
     out
 }
-

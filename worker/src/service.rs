@@ -146,8 +146,7 @@ impl WorkerService {
             let _permit = permit;
             let _running = running;
             span.in_scope(|| {
-                let job: ValidJob =
-                    wire.try_into().map_err(|e: FieldError| e.within("job"))?;
+                let job: ValidJob = wire.try_into().map_err(|e: FieldError| e.within("job"))?;
                 if job.iteration != key.iteration || job.condition != key.condition as usize {
                     return Err(FieldError::new(
                         "key",

@@ -11,7 +11,9 @@ use std::time::Duration;
 use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
-use cgps_core::cgps::{Algorithm, JobTimings, TrajectoryJob, TrajectoryResult};
+use cgps_core::cgps::{
+    JobTimings, JobWork, OptimizeWork, PolicyConstraint, TrajectoryJob, TrajectoryResult, ValidJob,
+};
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{self, StreamPurpose};
 use cgps_core::{InitialState, TrajectoryDistribution, TrajectoryParts};
@@ -57,29 +59,31 @@ pub fn walker_policy() -> GaussianMlpPolicy {
     .expect("valid policy")
 }
 
-/// The job of condition `i` of iteration `k`.
+/// The CGPS job of condition `i` of iteration `k`.
 pub fn walker_job(
     k: u64,
     i: usize,
     q: &TrajectoryDistribution,
     policy: &GaussianMlpPolicy,
-) -> TrajectoryJob {
-    TrajectoryJob {
+) -> ValidJob {
+    ValidJob::try_from(TrajectoryJob {
         iteration: k,
         condition: i,
         seed: 1,
-        algorithm: Algorithm::Cgps,
         q: q.clone(),
-        policy: Some(policy.clone()),
-        lambda: vec![1.0; q.horizon()],
-        cost_scale: 1.0,
-        inner_iterations: 1,
-        samples: SAMPLES,
-        sample_source: Default::default(),
-        traj_opt: Default::default(),
-        rollouts: 0,
-        baselines: Default::default(),
-    }
+        work: JobWork::Optimize(OptimizeWork {
+            constraint: Some(PolicyConstraint {
+                policy: policy.clone(),
+                lambda: vec![1.0; q.horizon()],
+            }),
+            cost_scale: 1.0,
+            iterations: 1,
+            samples: SAMPLES,
+            sample_source: Default::default(),
+            traj_opt: Default::default(),
+        }),
+    })
+    .expect("a valid walker job")
 }
 
 /// Benchmark-only compute: sleeps `sleep`, then returns a real-sized result.
@@ -89,20 +93,16 @@ pub struct EchoRunner {
 }
 
 impl JobRunner for EchoRunner {
-    fn run(
-        &self,
-        _task_spec_json: &str,
-        job: &TrajectoryJob,
-    ) -> Result<TrajectoryResult, JobError> {
+    fn run(&self, _task_spec_json: &str, job: &ValidJob) -> Result<TrajectoryResult, JobError> {
         if !self.sleep.is_zero() {
             std::thread::sleep(self.sleep);
         }
-        let samples = job
-            .q
-            .x_hat()
-            .iter()
-            .map(|x| DMatrix::from_fn(x.len(), job.samples, |i, _| x[i]))
-            .collect();
+        let count = match &job.work {
+            JobWork::Optimize(work) => work.samples,
+            JobWork::Rollouts(_) => 0,
+        };
+        let samples =
+            job.q.x_hat().iter().map(|x| DMatrix::from_fn(x.len(), count, |i, _| x[i])).collect();
         Ok(TrajectoryResult {
             iteration: job.iteration,
             condition: job.condition,

@@ -69,7 +69,8 @@ impl Coordinator for CoordinatorApi {
                 &format!("{} bytes, more than the limit of {MAX_CONFIG_BYTES}", config_toml.len()),
             ));
         }
-        let config = RunConfig::parse(&config_toml)?;
+        let config =
+            RunConfig::parse(&config_toml).map_err(|e| invalid_argument(&e.field, &e.reason))?;
         match self.runs.submit(run_id, config).await {
             Ok((run, created)) => {
                 Ok(Response::new(pb::SubmitRunResponse { run: Some(run.to_pb()), created }))

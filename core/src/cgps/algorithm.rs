@@ -1,11 +1,13 @@
-//! The algorithms a run can use, as one enum (never type checks).
+//! The algorithms a run can name in its config. The name is all this enum is: each method's
+//! behaviour lives in its own module under [`super::methods`].
 
 use serde::{Deserialize, Serialize};
 
 /// Which policy-search algorithm drives a run.
 ///
-/// Every variant shares the same state machine ([`super::Cgps`]); they differ in what the
-/// trajectory jobs optimize and how the policy's training set is weighted.
+/// Every variant runs in the same state machine ([`super::Cgps`]), which hands the per-method
+/// steps (the jobs an iteration sends, the training set, Σπ, whether the duals rise) to the
+/// variant's module in [`super::methods`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Algorithm {
@@ -27,11 +29,6 @@ pub enum Algorithm {
 }
 
 impl Algorithm {
-    /// Whether trajectory jobs see the policy terms and the duals are updated.
-    pub fn constrained(self) -> bool {
-        matches!(self, Algorithm::Cgps)
-    }
-
     /// Whether trajectory jobs run Algorithm 2 (CGPS and its ablation) rather than rollouts.
     pub fn optimizes_trajectories(self) -> bool {
         matches!(self, Algorithm::Cgps | Algorithm::NoConstraint)

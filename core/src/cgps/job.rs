@@ -155,6 +155,15 @@ pub struct JobTimings {
 }
 
 impl TrajectoryJob {
+    /// The policy the job carries: the one q is held to, or the one rolled out; `None` before
+    /// the first fit.
+    pub fn policy(&self) -> Option<&GaussianMlpPolicy> {
+        match &self.work {
+            JobWork::Optimize(work) => work.constraint.as_ref().map(|c| &c.policy),
+            JobWork::Rollouts(work) => work.policy.as_ref(),
+        }
+    }
+
     /// Checks the job against itself, naming a bad field by its path in the job
     /// (`work.constraint.lambda`, `work.traj_opt.…`): λ has one entry per time step, all
     /// finite and ≥ 0, the cost scale is positive, the counts are non-zero, and a policy has

@@ -28,7 +28,5 @@ pub use job::{
     TrajectoryResult, ValidJob, nominal_cost, run_job,
 };
 pub use record::{Evaluation, IterationRecord, IterationTimings};
-pub use rollout::{
-    FAILED_ROLLOUT_COST, Rollout, policy_cost, policy_rollout, rollout_cost,
-};
+pub use rollout::{FAILED_ROLLOUT_COST, Rollout, policy_cost, policy_rollout, rollout_cost};
 pub use state::Cgps;

@@ -223,8 +223,7 @@ impl Cgps {
             })
             .collect();
         let mut pending = Pending::new();
-        pending.optimized =
-            jobs.iter().map(|j| matches!(j.work, JobWork::Optimize(_))).collect();
+        pending.optimized = jobs.iter().map(|j| matches!(j.work, JobWork::Optimize(_))).collect();
         self.pending = Some(pending);
         Ok(jobs)
     }

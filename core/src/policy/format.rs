@@ -103,6 +103,108 @@ impl From<GaussianMlpPolicy> for PolicyFile {
     }
 }
 
+/// A policy's contents, not yet checked: what every decoder (the file format here, the wire
+/// message in `cgps-proto`) builds and hands to [`GaussianMlpPolicy::from_parts`], so that
+/// one function checks a policy from anywhere and names the field that is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyParts {
+    /// n, the full state length the policy accepts.
+    pub state_dim: usize,
+    /// m.
+    pub action_dim: usize,
+    /// The state entries the network sees, in input order.
+    pub input_indices: Vec<usize>,
+    /// Per input: the network sees (x_idx − mean) / std.
+    pub input_mean: Vec<f64>,
+    /// Per input, > 0.
+    pub input_std: Vec<f64>,
+    /// Input side first; all but the last are softplus.
+    pub layers: Vec<LayerParts>,
+    /// σ_j > 0: Σπ = diag(σ_j²), length m.
+    pub sigma: Vec<f64>,
+    /// The floor on σ_j used when refitting Σπ.
+    pub min_std: f64,
+    /// The optional mirror (see [`Mirror`]).
+    pub mirror: Option<Mirror>,
+}
+
+/// One dense layer of [`PolicyParts`]: W is `rows` × `cols` (outputs × inputs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayerParts {
+    /// Outputs.
+    pub rows: usize,
+    /// Inputs.
+    pub cols: usize,
+    /// Row-major: `weight[i * cols + j]` = W_ij.
+    pub weight: Vec<f64>,
+    /// Length `rows`.
+    pub bias: Vec<f64>,
+}
+
+impl GaussianMlpPolicy {
+    /// The policy made of `parts`, after checking every shape and value. An error is
+    /// [`CoreError::InvalidParameter`] whose name is the field's path in the parts
+    /// (`input_std[0]`, `layers[1].weight`, `mirror.state`) and whose reason names it too.
+    pub fn from_parts(p: PolicyParts) -> Result<Self> {
+        check_indices(&p.input_indices, p.state_dim)
+            .map_err(|e| invalid("input_indices", e.to_string()))?;
+        let d = p.input_indices.len();
+        values("input_mean", &p.input_mean, d, false)?;
+        values("input_std", &p.input_std, d, true)?;
+        if p.action_dim == 0 {
+            return Err(invalid("action_dim", "action_dim is 0".into()));
+        }
+        values("sigma", &p.sigma, p.action_dim, true)?;
+        if let Some(mirror) = &p.mirror {
+            mirror.validate(p.state_dim, p.action_dim).map_err(|e| match &e {
+                CoreError::InvalidParameter { name, .. } => {
+                    invalid(name.trim_start_matches("policy "), e.to_string())
+                }
+                other => invalid("mirror", other.to_string()),
+            })?;
+        }
+        if !(p.min_std.is_finite() && p.min_std > 0.0) {
+            return Err(invalid("min_std", format!("min_std {} is not finite and > 0", p.min_std)));
+        }
+        if p.layers.len() < 2 {
+            let reason = format!("{} layers, expected at least 2", p.layers.len());
+            return Err(invalid("layers", reason));
+        }
+        let mut layers = Vec::with_capacity(p.layers.len());
+        let mut fan_in = d;
+        let last = p.layers.len() - 1;
+        for (l, lp) in p.layers.into_iter().enumerate() {
+            let rows = if l == last { p.action_dim } else { lp.rows };
+            if lp.rows != rows || lp.cols != fan_in || lp.rows == 0 {
+                let reason = format!(
+                    "layers[{l}] is {}x{}, expected {}x{fan_in}",
+                    lp.rows,
+                    lp.cols,
+                    if l == last { rows.to_string() } else { "(width >= 1)".into() },
+                );
+                return Err(invalid(&format!("layers[{l}]"), reason));
+            }
+            values(&format!("layers[{l}].weight"), &lp.weight, lp.rows * lp.cols, false)?;
+            values(&format!("layers[{l}].bias"), &lp.bias, lp.rows, false)?;
+            layers.push(Layer {
+                weight: DMatrix::from_row_slice(lp.rows, lp.cols, &lp.weight),
+                bias: DVector::from_vec(lp.bias),
+            });
+            fan_in = lp.rows;
+        }
+        Ok(Self {
+            state_dim: p.state_dim,
+            input_indices: p.input_indices,
+            input_mean: DVector::from_vec(p.input_mean),
+            input_std: DVector::from_vec(p.input_std),
+            layers,
+            sigma: DVector::from_vec(p.sigma),
+            min_std: p.min_std,
+            mirror: p.mirror,
+        })
+    }
+}
+
 impl TryFrom<PolicyFile> for GaussianMlpPolicy {
     type Error = CoreError;
 
@@ -114,53 +216,25 @@ impl TryFrom<PolicyFile> for GaussianMlpPolicy {
                 f.activation
             )));
         }
-        check_indices(&f.input_indices, f.state_dim).map_err(|e| bad(e.to_string()))?;
-        let d = f.input_indices.len();
-        values("input_mean", &f.input_mean, d, false)?;
-        values("input_std", &f.input_std, d, true)?;
-        if f.action_dim == 0 {
-            return Err(bad("action_dim is 0".into()));
-        }
-        values("sigma", &f.sigma, f.action_dim, true)?;
-        if let Some(mirror) = &f.mirror {
-            mirror.validate(f.state_dim, f.action_dim).map_err(|e| bad(e.to_string()))?;
-        }
-        if !(f.min_std.is_finite() && f.min_std > 0.0) {
-            return Err(bad(format!("min_std {} is not finite and > 0", f.min_std)));
-        }
-        if f.layers.len() < 2 {
-            return Err(bad(format!("{} layers, expected at least 2", f.layers.len())));
-        }
-        let mut layers = Vec::with_capacity(f.layers.len());
-        let mut fan_in = d;
-        let last = f.layers.len() - 1;
-        for (l, lf) in f.layers.into_iter().enumerate() {
-            let rows = if l == last { f.action_dim } else { lf.rows };
-            if lf.rows != rows || lf.cols != fan_in || lf.rows == 0 {
-                return Err(bad(format!(
-                    "layers[{l}] is {}x{}, expected {}x{fan_in}",
-                    lf.rows,
-                    lf.cols,
-                    if l == last { rows.to_string() } else { "(width >= 1)".into() },
-                )));
-            }
-            values(&format!("layers[{l}].weight"), &lf.weight, lf.rows * lf.cols, false)?;
-            values(&format!("layers[{l}].bias"), &lf.bias, lf.rows, false)?;
-            layers.push(Layer {
-                weight: DMatrix::from_row_slice(lf.rows, lf.cols, &lf.weight),
-                bias: DVector::from_vec(lf.bias),
-            });
-            fan_in = lf.rows;
-        }
-        Ok(Self {
+        let layers = f
+            .layers
+            .into_iter()
+            .map(|l| LayerParts { rows: l.rows, cols: l.cols, weight: l.weight, bias: l.bias })
+            .collect();
+        let parts = PolicyParts {
             state_dim: f.state_dim,
+            action_dim: f.action_dim,
             input_indices: f.input_indices,
-            input_mean: DVector::from_vec(f.input_mean),
-            input_std: DVector::from_vec(f.input_std),
+            input_mean: f.input_mean,
+            input_std: f.input_std,
             layers,
-            sigma: DVector::from_vec(f.sigma),
+            sigma: f.sigma,
             min_std: f.min_std,
             mirror: f.mirror,
+        };
+        Self::from_parts(parts).map_err(|e| match e {
+            CoreError::InvalidParameter { reason, .. } => bad(reason),
+            other => bad(other.to_string()),
         })
     }
 }
@@ -224,18 +298,24 @@ fn check_header(format: &str, version: u64) -> Result<()> {
     Ok(())
 }
 
-/// Checks a stored array's length, finiteness and (when `positive`) sign.
+/// Checks an array's length, finiteness and (when `positive`) sign.
 fn values(what: &str, v: &[f64], len: usize, positive: bool) -> Result<()> {
     if v.len() != len {
-        return Err(bad(format!("{what} has {} entries, expected {len}", v.len())));
+        return Err(invalid(what, format!("{what} has {} entries, expected {len}", v.len())));
     }
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(bad(format!("{what}[{i}] is not finite")));
+        return Err(invalid(&format!("{what}[{i}]"), format!("{what}[{i}] is not finite")));
     }
     if positive && let Some(i) = v.iter().position(|&x| x <= 0.0) {
-        return Err(bad(format!("{what}[{i}] = {} is not > 0", v[i])));
+        let reason = format!("{what}[{i}] = {} is not > 0", v[i]);
+        return Err(invalid(&format!("{what}[{i}]"), reason));
     }
     Ok(())
+}
+
+/// A bad field of [`PolicyParts`].
+fn invalid(field: &str, reason: String) -> CoreError {
+    CoreError::InvalidParameter { name: field.into(), reason }
 }
 
 fn bad(reason: String) -> CoreError {

@@ -7,7 +7,7 @@
 //! | `mirror.rs` | [`Mirror`]: one network for both halves of a symmetric gait |
 //! | `mlp.rs` | [`GaussianMlpPolicy`]: parameters, normalization, μπ, ∂μπ/∂x |
 //! | `batch.rs` | the batched forward/backward pass used by the fit |
-//! | `format.rs` | the versioned save format, [`POLICY_FORMAT`] version [`POLICY_FORMAT_VERSION`] |
+//! | `format.rs` | [`PolicyParts`], checked by `GaussianMlpPolicy::from_parts`, and the versioned save format, [`POLICY_FORMAT`] version [`POLICY_FORMAT_VERSION`] |
 
 pub(crate) mod batch;
 mod config;
@@ -18,6 +18,6 @@ pub mod softplus;
 
 pub(crate) use batch::BatchPass;
 pub use config::{MAX_HIDDEN_WIDTH, PolicyConfig};
-pub use format::{POLICY_FORMAT, POLICY_FORMAT_VERSION};
+pub use format::{LayerParts, POLICY_FORMAT, POLICY_FORMAT_VERSION, PolicyParts};
 pub use mirror::Mirror;
 pub use mlp::GaussianMlpPolicy;

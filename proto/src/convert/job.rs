@@ -53,7 +53,10 @@ fn decode_params(field: &str, text: &str) -> Result<OptimizeParams, FieldError> 
     if version.version != PARAMS_VERSION {
         return Err(FieldError::new(
             format!("{field}.version"),
-            format!("version {} is not readable here (this build reads {PARAMS_VERSION})", version.version),
+            format!(
+                "version {} is not readable here (this build reads {PARAMS_VERSION})",
+                version.version
+            ),
         ));
     }
     let de = &mut serde_json::Deserializer::from_str(text);

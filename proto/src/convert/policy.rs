@@ -1,14 +1,14 @@
 //! `GaussianMlpPolicy` ⇄ `pb::Policy`.
 //!
-//! Decoding goes through the policy's versioned serde layout (`cgps-policy` version 1, see
-//! `core::policy::format`), so a policy from the wire is checked by exactly the same code as a
-//! policy loaded from a file. Weights travel column-major (nalgebra's layout); the file layout
-//! is row-major, so decoding transposes.
+//! Decoding builds the policy's typed parts and hands them to
+//! `GaussianMlpPolicy::from_parts`, the same check a policy loaded from a file goes through, so
+//! every error names the bad field (`sigma[1]`, `mirror.state`). Weights travel column-major
+//! (nalgebra's layout); the parts are row-major, so decoding transposes.
 
+use cgps_core::CoreError;
 use cgps_core::PolicyLinearization;
-use cgps_core::policy::{GaussianMlpPolicy, POLICY_FORMAT, POLICY_FORMAT_VERSION};
+use cgps_core::policy::{GaussianMlpPolicy, LayerParts, Mirror, PolicyParts};
 use nalgebra::DMatrix;
-use serde_json::json;
 
 use super::packing::{check_len, dim, wire};
 use super::trajectory::MAX_DIM;
@@ -56,36 +56,40 @@ impl TryFrom<pb::Policy> for GaussianMlpPolicy {
     type Error = FieldError;
     fn try_from(p: pb::Policy) -> Result<Self, FieldError> {
         let mut layers = Vec::with_capacity(p.layers.len());
-        for (l, layer) in p.layers.iter().enumerate() {
+        for (l, layer) in p.layers.into_iter().enumerate() {
             let field = |f: &str| format!("layers[{l}].{f}");
             let rows = dim(&field("outputs"), layer.outputs, MAX_DIM)?;
             let cols = dim(&field("inputs"), layer.inputs, MAX_DIM)?;
             check_len(&field("weights"), &layer.weights, rows, cols)?;
             check_len(&field("bias"), &layer.bias, 1, rows)?;
             let row_major = DMatrix::from_column_slice(rows, cols, &layer.weights).transpose();
-            layers.push(json!({
-                "rows": rows, "cols": cols,
-                "weight": row_major.as_slice(),
-                "bias": layer.bias,
-            }));
+            layers.push(LayerParts {
+                rows,
+                cols,
+                weight: row_major.as_slice().to_vec(),
+                bias: layer.bias,
+            });
         }
-        let mut file = json!({
-            "format": POLICY_FORMAT,
-            "version": POLICY_FORMAT_VERSION,
-            "activation": "softplus",
-            "state_dim": p.state_dim,
-            "action_dim": p.action_dim,
-            "input_indices": p.input_indices,
-            "input_mean": p.input_mean,
-            "input_std": p.input_std,
-            "layers": layers,
-            "sigma": p.sigma,
-            "min_std": p.min_std,
-        });
-        if let Some(m) = p.mirror {
-            file["mirror"] = json!({ "switch": m.switch, "state": m.state, "action": m.action });
-        }
-        serde_json::from_value(file).map_err(|e| FieldError::new("policy", e.to_string()))
+        let index = |i: u32| i as usize;
+        let parts = PolicyParts {
+            state_dim: dim("state_dim", p.state_dim, MAX_DIM)?,
+            action_dim: dim("action_dim", p.action_dim, MAX_DIM)?,
+            input_indices: p.input_indices.into_iter().map(index).collect(),
+            input_mean: p.input_mean,
+            input_std: p.input_std,
+            layers,
+            sigma: p.sigma,
+            min_std: p.min_std,
+            mirror: p.mirror.map(|m| Mirror {
+                switch: index(m.switch),
+                state: m.state.into_iter().map(index).collect(),
+                action: m.action.into_iter().map(index).collect(),
+            }),
+        };
+        GaussianMlpPolicy::from_parts(parts).map_err(|e| match e {
+            CoreError::InvalidParameter { name, reason } => FieldError::new(name, reason),
+            other => FieldError::new("policy", other.to_string()),
+        })
     }
 }
 
@@ -125,7 +129,7 @@ mod tests {
             m.action = vec![0, 0];
         }
         let err = GaussianMlpPolicy::try_from(wire).expect_err("not a permutation");
-        assert!(err.to_string().contains("mirror"), "{err}");
+        assert_eq!(err.field, "mirror.action", "{err}");
     }
 
     #[test]
@@ -138,7 +142,7 @@ mod tests {
         );
         let mut wire = pb::Policy::from(&policy());
         wire.sigma[0] = -1.0;
-        assert_eq!(GaussianMlpPolicy::try_from(wire).expect_err("sigma < 0").field, "policy");
+        assert_eq!(GaussianMlpPolicy::try_from(wire).expect_err("sigma < 0").field, "sigma[0]");
         let mut wire = pb::Policy::from(&policy());
         wire.layers[0].bias[0] = f64::INFINITY;
         assert_eq!(GaussianMlpPolicy::try_from(wire).expect_err("inf").field, "layers[0].bias");

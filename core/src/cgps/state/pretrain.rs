@@ -72,7 +72,8 @@ impl Cgps {
                 got: problem.num_conditions(Split::Train).to_string(),
             });
         }
-        self.run.q = follow(problem, &self.run.policy, self.run.horizon, &self.run.config.traj_opt)?;
+        self.run.q =
+            follow(problem, &self.run.policy, self.run.horizon, &self.run.config.traj_opt)?;
         Ok(())
     }
 }
