@@ -133,7 +133,9 @@ impl RunConfig {
 
     /// The config with every default filled in, as TOML (what `config.toml` of a run holds).
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).unwrap_or_default()
+        // Every field is a plain number, string, array or table with string keys, and NaN and
+        // infinities have TOML spellings, so serializing cannot fail.
+        toml::to_string_pretty(self).expect("a run config serializes to TOML")
     }
 
     /// A fingerprint of the resolved config (64-bit FNV-1a of [`Self::to_toml`], hex): two
@@ -149,6 +151,7 @@ impl RunConfig {
 
     /// The task spec as the JSON document jobs carry.
     pub fn task_spec_json(&self) -> String {
-        serde_json::to_string(&self.task).unwrap_or_default()
+        // String keys and plain values only: serializing cannot fail.
+        serde_json::to_string(&self.task).expect("a task spec serializes to JSON")
     }
 }

@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 use crate::check;
 use crate::error::{CoreError, Result};
 
-/// Time steps per parallel task of [`TrajectoryDistribution::new`]'s checks: a walker step
-/// (n = 18, m = 6) takes about 1 µs to check.
+/// Time steps per parallel task of [`TrajectoryDistribution::new`]'s checks: one step's check
+/// is far cheaper than handing a task to another thread, so steps go in chunks.
 const CHECK_CHUNK: usize = 32;
 
 /// Whether every A_t, and every S_t, equals its transpose bit for bit.

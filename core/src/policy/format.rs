@@ -243,7 +243,8 @@ impl GaussianMlpPolicy {
     /// The policy in the version-1 format (see the [module docs](self)), as UTF-8 JSON.
     pub fn to_bytes(&self) -> Vec<u8> {
         // Serializing plain numbers, strings and vectors into memory cannot fail.
-        serde_json::to_vec_pretty(&PolicyFile::from(self.clone())).unwrap_or_default()
+        serde_json::to_vec_pretty(&PolicyFile::from(self.clone()))
+            .expect("a policy serializes to JSON")
     }
 
     /// Reads a policy written by [`Self::to_bytes`]. Errors are [`CoreError::Format`] naming

@@ -46,7 +46,7 @@ fn required<T>(field: &str, v: Option<T>) -> Result<T, FieldError> {
 }
 
 /// Decodes an envelope of [`PARAMS_VERSION`], naming the field of any error by its path
-/// inside the envelope (`params_json.traj_opt.max_alpha_trials`).
+/// inside the envelope (`params_json.traj_opt.damping_factor`).
 fn decode_params(field: &str, text: &str) -> Result<OptimizeParams, FieldError> {
     let version: EnvelopeVersion = serde_json::from_str(text)
         .map_err(|e| FieldError::new(format!("{field}.version"), e.to_string()))?;
@@ -298,7 +298,7 @@ impl From<&TrajOptReport> for pb::TrajOptReport {
             line_search_trials: wire(r.line_search_trials),
             merit_before: r.merit_before,
             merit_after: r.merit_after,
-            mean_pass_mu: r.mean_pass_damping,
+            mean_pass_damping: r.mean_pass_damping,
             covariance_outer_iterations: wire(r.covariance_outer_iterations),
             covariance_max_inner_iterations: wire(r.covariance_max_inner_iterations),
             covariance_last_change: r.covariance_last_change,
@@ -324,7 +324,7 @@ impl From<pb::TrajOptReport> for TrajOptReport {
             line_search_trials: r.line_search_trials as usize,
             merit_before: r.merit_before,
             merit_after: r.merit_after,
-            mean_pass_damping: r.mean_pass_mu,
+            mean_pass_damping: r.mean_pass_damping,
             covariance_outer_iterations: r.covariance_outer_iterations as usize,
             covariance_max_inner_iterations: r.covariance_max_inner_iterations as usize,
             covariance_last_change: r.covariance_last_change,
@@ -335,5 +335,133 @@ impl From<pb::TrajOptReport> for TrajOptReport {
                 covariance_pass: t.covariance_pass,
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
+    use cgps_core::rng::{self, StreamPurpose};
+
+    use super::*;
+    use crate::convert::trajectory::tests::q;
+
+    fn policy(n: usize, m: usize) -> GaussianMlpPolicy {
+        let config = PolicyConfig { hidden: vec![3], ..PolicyConfig::default() };
+        let mut rng = rng::stream(5, 0, 0, StreamPurpose::PolicyInit);
+        GaussianMlpPolicy::new(&config, n, m, (0..n).collect(), &mut rng).expect("valid policy")
+    }
+
+    fn optimize_job() -> TrajectoryJob {
+        let (t, n, m) = (4, 3, 2);
+        TrajectoryJob {
+            iteration: 7,
+            condition: 2,
+            seed: 11,
+            q: q(t, n, m),
+            work: JobWork::Optimize(OptimizeWork {
+                constraint: Some(PolicyConstraint {
+                    policy: policy(n, m),
+                    lambda: vec![0.5, 1.0, 2.0, 1e-3],
+                }),
+                cost_scale: 20.0,
+                iterations: 2,
+                samples: 5,
+                sample_source: SampleSource::Marginals,
+                traj_opt: TrajOptParams { damping_factor: 3.0, ..TrajOptParams::default() },
+            }),
+        }
+    }
+
+    fn wire(job: &TrajectoryJob) -> pb::TrajectoryJob {
+        pb::TrajectoryJob::try_from(job).expect("encodes")
+    }
+
+    /// The wire job with its params envelope replaced by `edit` of its JSON value.
+    fn with_params(edit: impl FnOnce(&mut serde_json::Value)) -> pb::TrajectoryJob {
+        let mut w = wire(&optimize_job());
+        if let Some(pb::trajectory_job::Work::Optimize(o)) = w.work.as_mut() {
+            let mut v: serde_json::Value = serde_json::from_str(&o.params_json).expect("json");
+            edit(&mut v);
+            o.params_json = v.to_string();
+        }
+        w
+    }
+
+    fn field_of(w: pb::TrajectoryJob) -> String {
+        ValidJob::try_from(w).expect_err("refused").field
+    }
+
+    #[test]
+    fn both_kinds_of_work_round_trip_exactly() {
+        let job = optimize_job();
+        let back = ValidJob::try_from(wire(&job)).expect("decodes").into_inner();
+        assert_eq!(back, job);
+        let rollouts = TrajectoryJob {
+            work: JobWork::Rollouts(RolloutWork { policy: Some(policy(3, 2)), count: 9 }),
+            ..optimize_job()
+        };
+        let back = ValidJob::try_from(wire(&rollouts)).expect("decodes").into_inner();
+        assert_eq!(back, rollouts);
+        let own_controller = TrajectoryJob {
+            work: JobWork::Rollouts(RolloutWork { policy: None, count: 1 }),
+            ..job
+        };
+        let back = ValidJob::try_from(wire(&own_controller)).expect("decodes").into_inner();
+        assert_eq!(back, own_controller);
+    }
+
+    #[test]
+    fn the_envelope_is_versioned_closed_and_names_its_bad_field() {
+        let w = with_params(|v| v["version"] = 2.into());
+        let err = ValidJob::try_from(w).expect_err("another version");
+        assert_eq!(err.field, "optimize.params_json.version");
+        assert!(err.reason.contains("version 2"), "{err}");
+        let unversioned = with_params(|v| {
+            if let Some(o) = v.as_object_mut() {
+                o.remove("version");
+            }
+        });
+        assert_eq!(field_of(unversioned), "optimize.params_json.version");
+        let unknown = with_params(|v| v["traj_opt"]["dampng_factor"] = 1.into());
+        let err = ValidJob::try_from(unknown).expect_err("unknown field");
+        assert!(err.field.starts_with("optimize.params_json.traj_opt"), "{err}");
+        assert!(err.reason.contains("dampng_factor"), "{err}");
+        let typed = with_params(|v| v["traj_opt"]["damping_factor"] = "ten".into());
+        assert_eq!(field_of(typed), "optimize.params_json.traj_opt.damping_factor");
+        let source = with_params(|v| v["sample_source"] = "guesses".into());
+        assert_eq!(field_of(source), "optimize.params_json.sample_source");
+        let mut garbage = wire(&optimize_job());
+        if let Some(pb::trajectory_job::Work::Optimize(o)) = garbage.work.as_mut() {
+            o.params_json = "{not json".into();
+        }
+        assert_eq!(field_of(garbage), "optimize.params_json.version");
+    }
+
+    #[test]
+    fn missing_parts_bad_policies_and_failed_checks_name_their_field() {
+        let mut w = wire(&optimize_job());
+        w.work = None;
+        assert_eq!(field_of(w), "work");
+        let mut w = wire(&optimize_job());
+        if let Some(pb::trajectory_job::Work::Optimize(o)) = w.work.as_mut()
+            && let Some(p) = o.constraint.as_mut().and_then(|c| c.policy.as_mut())
+        {
+            p.sigma[1] = -1.0;
+        }
+        assert_eq!(field_of(w), "optimize.constraint.policy.sigma[1]");
+        // Decoded, then checked by core: λ needs one entry per time step.
+        let mut w = wire(&optimize_job());
+        if let Some(pb::trajectory_job::Work::Optimize(o)) = w.work.as_mut()
+            && let Some(c) = o.constraint.as_mut()
+        {
+            c.lambda.pop();
+        }
+        assert_eq!(field_of(w), "work.constraint.lambda");
+        let mut w = wire(&optimize_job());
+        if let Some(pb::trajectory_job::Work::Optimize(o)) = w.work.as_mut() {
+            o.iterations = 1_000_000;
+        }
+        assert_eq!(field_of(w), "optimize.iterations");
     }
 }

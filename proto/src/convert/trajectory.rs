@@ -204,11 +204,11 @@ pub fn unpack_samples(p: pb::StateSamples) -> Result<Vec<DMatrix<f64>>, FieldErr
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use nalgebra::DVector;
 
-    fn q(t: usize, n: usize, m: usize) -> TrajectoryDistribution {
+    pub(crate) fn q(t: usize, n: usize, m: usize) -> TrajectoryDistribution {
         let v = |len: usize, s: f64| DVector::from_fn(len, |i, _| s + i as f64 * 0.25);
         let spd = |k: usize, s: f64| {
             DMatrix::from_fn(
