@@ -22,17 +22,38 @@ pub struct CoordinatorArgs {
 }
 
 /// The token from `--auth-token-file`, else `CGPS_AUTH_TOKEN`, else none. Surrounding
-/// whitespace (a trailing newline) is not part of the token.
+/// whitespace (a trailing newline) is not part of the token. An empty token is an error
+/// wherever it comes from: a coordinator given one would accept any request whose bearer is
+/// empty, and an empty variable is more likely a failed `export` than a wish to run without
+/// authentication (which is what leaving both out means).
 pub fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
     if let Some(path) = file {
         let t = std::fs::read_to_string(path)
             .with_context(|| format!("reading the token file {}", path.display()))?;
-        return Ok(Some(t.trim().to_string()));
+        let t = t.trim();
+        anyhow::ensure!(
+            !t.is_empty(),
+            "the token file {} is empty (or only whitespace); write a token into it, or leave \
+             --auth-token-file out to run without authentication",
+            path.display()
+        );
+        return Ok(Some(t.to_string()));
     }
-    Ok(std::env::var("CGPS_AUTH_TOKEN")
-        .ok()
-        .map(|t| t.trim().to_string())
-        .filter(|t| !t.is_empty()))
+    match std::env::var("CGPS_AUTH_TOKEN") {
+        Ok(t) => {
+            let t = t.trim();
+            anyhow::ensure!(
+                !t.is_empty(),
+                "CGPS_AUTH_TOKEN is set but empty (or only whitespace); set a token, or unset \
+                 the variable to run without authentication"
+            );
+            Ok(Some(t.to_string()))
+        }
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(_)) => {
+            anyhow::bail!("CGPS_AUTH_TOKEN is not valid UTF-8")
+        }
+    }
 }
 
 impl CoordinatorArgs {

@@ -180,6 +180,15 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
     let bad_id = bad_id.expect_err("path-like id");
     assert_eq!(bad_id.code(), Code::InvalidArgument);
     assert_eq!(field_violations(&bad_id)[0].0, "run_id");
+    // An id no run can have is a bad request, not an unknown run, on every call that takes one.
+    let bad_get = c.get_run(pb::GetRunRequest { run_id: "../x".into() }).await;
+    let bad_get = bad_get.expect_err("path-like id");
+    assert_eq!(bad_get.code(), Code::InvalidArgument, "{bad_get:?}");
+    assert_eq!(field_violations(&bad_get)[0].0, "run_id");
+    let bad_cancel = c.cancel_run(pb::CancelRunRequest { run_id: String::new() }).await;
+    assert_eq!(bad_cancel.expect_err("empty id").code(), Code::InvalidArgument);
+    let unknown = c.get_run(pb::GetRunRequest { run_id: "no-such-run".into() }).await;
+    assert_eq!(unknown.expect_err("unknown").code(), Code::NotFound);
 
     // Over the server's message limit (sent by a client without the limit): refused by the
     // transport before any handler runs.

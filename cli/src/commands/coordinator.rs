@@ -75,6 +75,12 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         heartbeat_timeout: seconds("--heartbeat-timeout", args.heartbeat_timeout)?,
         ..CoordinatorSettings::default()
     };
+    if settings.token.is_none() {
+        tracing::warn!(
+            "no auth token (--auth-token-file or CGPS_AUTH_TOKEN): any client that reaches \
+             this port can submit and cancel runs and register workers"
+        );
+    }
     let listener = serving::bind(args.listen).await?;
     let metrics = serving::bind(args.metrics_listen).await?;
     tracing::info!(grpc = %listener.local_addr()?, metrics = %metrics.local_addr()?, "coordinator listening");

@@ -27,7 +27,10 @@ impl CoordinatorApi {
         Self { runs, next_id: AtomicU64::new(0) }
     }
 
+    /// The run `run_id` names: `INVALID_ARGUMENT` for an id no run can have, `NOT_FOUND` for
+    /// a valid id of no run.
     fn run(&self, run_id: &str) -> Result<Arc<RunHandle>, Status> {
+        check_run_id(run_id)?;
         self.runs.get(run_id).ok_or_else(|| Status::not_found(format!("no run with id {run_id:?}")))
     }
 }

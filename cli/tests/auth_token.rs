@@ -1,0 +1,60 @@
+//! An empty token never turns into "accept any empty bearer": a coordinator (and a worker or
+//! client) given an empty or whitespace-only token file, or an empty `CGPS_AUTH_TOKEN`,
+//! refuses to start and says why, before it binds a port.
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs cgps; one that is still running after 20 s (it accepted the token and is serving)
+/// is killed and fails the test.
+fn cgps(args: &[&str], token_var: Option<&str>) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_cgps"));
+    command.args(args).env_remove("CGPS_AUTH_TOKEN").stdout(Stdio::piped()).stderr(Stdio::piped());
+    if let Some(v) = token_var {
+        command.env("CGPS_AUTH_TOKEN", v);
+    }
+    let mut child = command.spawn().expect("cgps runs");
+    let start = Instant::now();
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("cgps {args:?} started with an empty token instead of refusing");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().expect("output")
+}
+
+fn refused(out: &Output, says: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "should refuse to start: {stderr}");
+    assert!(stderr.contains(says), "should say {says:?}: {stderr}");
+}
+
+#[test]
+fn empty_tokens_are_refused_at_start() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("auth-token");
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let blank = dir.join("blank");
+    std::fs::write(&blank, " \n\t\n").expect("token file");
+    let blank = blank.to_str().expect("utf-8");
+    let data = dir.join("data");
+    let data = data.to_str().expect("utf-8");
+    let coordinator = [
+        "coordinator",
+        "--listen",
+        "127.0.0.1:0",
+        "--metrics-listen",
+        "127.0.0.1:0",
+        "--data-dir",
+        data,
+        "--auth-token-file",
+        blank,
+    ];
+    refused(&cgps(&coordinator, None), "is empty (or only whitespace)");
+    refused(&cgps(&coordinator[..7], Some("")), "CGPS_AUTH_TOKEN is set but empty");
+    refused(&cgps(&coordinator[..7], Some("  \n")), "CGPS_AUTH_TOKEN is set but empty");
+    let status = ["runs", "--coordinator", "http://127.0.0.1:9", "--auth-token-file", blank];
+    refused(&cgps(&status, None), "is empty (or only whitespace)");
+}
