@@ -42,12 +42,12 @@ enum Outcome {
     Fatal(String),
 }
 
-/// Whether a worker's status means the job itself is bad (no retry can help).
+/// Whether a worker's status means the job itself is bad (no retry can help). `UNIMPLEMENTED`
+/// is not among them: a worker serves `OptimizeTrajectory`, so that answer means the address
+/// is not a worker of this protocol (a mistaken or hostile registration), and the worker is
+/// dropped and the job sent elsewhere.
 fn is_application_error(code: Code) -> bool {
-    matches!(
-        code,
-        Code::InvalidArgument | Code::FailedPrecondition | Code::OutOfRange | Code::Unimplemented
-    )
+    matches!(code, Code::InvalidArgument | Code::FailedPrecondition | Code::OutOfRange)
 }
 
 impl Scheduler {

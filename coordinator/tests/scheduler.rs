@@ -2,7 +2,8 @@
 //! an application error fails the run after one attempt (no retry), a result for the wrong
 //! key is dropped and the job re-dispatched until it runs out of attempts, a good runner's
 //! results come back one per condition, sorted, and a worker still busy with a dead
-//! coordinator's job is waited for rather than spun through the job's attempts.
+//! coordinator's job is waited for rather than spun through the job's attempts; an address
+//! that is not a worker (`UNIMPLEMENTED`) is dropped and its job runs on a real one.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -228,4 +229,34 @@ async fn a_worker_busy_with_a_dead_coordinators_job_is_waited_for() {
     assert_eq!(runner.calls.load(Ordering::SeqCst), 2, "the orphan and the job, once each");
     assert_eq!(scheduler.metrics.jobs_retried.get(), 1, "one refusal, then a wait, no spin");
     assert!(started.elapsed() >= SLOW * 2, "the job ran after the orphan, not beside it");
+}
+
+/// A server on loopback that is not a worker: it serves only the health service, so every
+/// `OptimizeTrajectory` call to it is `UNIMPLEMENTED` (what a mistaken or hostile
+/// registration, e.g. one advertising the coordinator's own address, leads to).
+async fn not_a_worker() -> String {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let url = format!("http://{}", listener.local_addr().expect("addr"));
+    let (_reporter, health) = tonic_health::server::health_reporter();
+    tokio::spawn(
+        tonic::transport::Server::builder()
+            .add_service(health)
+            .serve_with_incoming(tokio_stream::wrappers::TcpListenerStream::new(listener)),
+    );
+    url
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_address_that_is_not_a_worker_is_dropped_and_its_job_runs_elsewhere() {
+    let (scheduler, runner, _stop) = setup(Answer::Echo, 1).await;
+    // "a-…" sorts before "w0", so the first job goes to it.
+    scheduler.pool.register("a-not-a-worker", &not_a_worker().await, 4).expect("register");
+    let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let results = scheduler
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0), job(1)], &mut cancel)
+        .await
+        .expect("the run goes on without the bad address");
+    assert_eq!(results.len(), 2);
+    assert_eq!(runner.calls.load(Ordering::SeqCst), 2, "both jobs ran on the real worker");
+    assert!(scheduler.metrics.jobs_retried.get() >= 1);
 }
