@@ -40,8 +40,14 @@ impl ServerAuth {
 }
 
 impl Interceptor for ServerAuth {
+    /// Checks the request; a refusal is logged with the peer's address, so that an operator
+    /// can tell a misconfigured worker or client from one that never connected.
     fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
-        self.check(&request)?;
+        if let Err(status) = self.check(&request) {
+            let peer = request.remote_addr().map_or_else(|| "unknown".into(), |a| a.to_string());
+            tracing::warn!(%peer, reason = status.message(), "refused a request: bad bearer token");
+            return Err(status);
+        }
         Ok(request)
     }
 }

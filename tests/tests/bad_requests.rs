@@ -112,6 +112,17 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
         })
         .collect();
     wait_workers(&coordinator.metrics, 2.0, Duration::from_secs(20));
+    // A worker with the wrong token never joins, and both sides say why.
+    let wrong_file = dir.path().join("wrong-token");
+    std::fs::write(&wrong_file, "not-the-token\n").expect("token file");
+    let wrong_arg = wrong_file.to_str().expect("utf-8");
+    let refused =
+        Worker::start(dir.path(), &coordinator.url, 1, &["--auth-token-file", wrong_arg], &[]);
+    let said = refused.proc.wait_log("refused this worker's token", Duration::from_secs(20));
+    assert!(said.contains("Unauthenticated"), "{said}");
+    let said = coordinator.proc.wait_log("bad bearer token", Duration::from_secs(20));
+    assert!(said.contains("127.0.0.1:"), "the coordinator names the peer: {said}");
+    drop(refused);
     let mut c = clients::coordinator(&coordinator.url, Some(TOKEN));
 
     let good = config("swimmer-slow.toml");

@@ -33,6 +33,9 @@ pub async fn maintain(
     mut stop: watch::Receiver<bool>,
 ) -> Result<(), WorkerError> {
     let mut backoff = Duration::from_millis(50);
+    // The code of the last failed registration: a new kind of failure is a warning, its
+    // repetitions (a coordinator not up yet, retried with backoff) are debug lines.
+    let mut last_failure = None;
     'register: loop {
         if *stop.borrow() {
             return Ok(());
@@ -49,13 +52,20 @@ pub async fn maintain(
                 let ms = resp.into_inner().heartbeat_interval_ms.clamp(50, 60_000);
                 tracing::info!(worker = %state.worker_id, url = %advertise_url, "registered with the coordinator");
                 backoff = Duration::from_millis(50);
+                last_failure = None;
                 Duration::from_millis(ms)
             }
             Err(s) if s.code() == Code::FailedPrecondition => {
                 return Err(WorkerError::Refused(s.message().to_string()));
             }
             Err(s) => {
-                tracing::debug!(error = %s.message(), "registration failed; retrying");
+                let reason = describe(&s);
+                if last_failure != Some(s.code()) {
+                    tracing::warn!(code = ?s.code(), %reason, "registration failed; retrying");
+                } else {
+                    tracing::debug!(code = ?s.code(), %reason, "registration failed; retrying");
+                }
+                last_failure = Some(s.code());
                 tokio::select! {
                     _ = tokio::time::sleep(backoff) => {}
                     _ = stop.changed() => {}
@@ -91,4 +101,20 @@ pub async fn maintain(
             }
         }
     }
+}
+
+/// A failed call's message with its causes (a TLS handshake error sits in the transport
+/// error's sources, not in the status message), and what to check for a refused token.
+fn describe(s: &tonic::Status) -> String {
+    let mut text = s.message().to_string();
+    let mut source = std::error::Error::source(s);
+    while let Some(e) = source {
+        text.push_str(": ");
+        text.push_str(&e.to_string());
+        source = e.source();
+    }
+    if s.code() == Code::Unauthenticated {
+        text.push_str(" (the coordinator refused this worker's token: check --auth-token-file or CGPS_AUTH_TOKEN)");
+    }
+    text
 }
