@@ -16,8 +16,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::CoordinatorError;
 use crate::events::{RunEvent, RunState};
 
-/// The checkpoint layout version; a file of another version is refused.
-pub const CHECKPOINT_VERSION: u32 = 1;
+/// The checkpoint layout version; a file of another version is refused (and reported as
+/// such at start). Version 2: the run state holds the shared run and the method's own state
+/// apart (`cgps.run`, `cgps.method`).
+pub const CHECKPOINT_VERSION: u32 = 2;
 
 /// Everything needed to resume a run and to answer GetRun/WatchRun about it.
 #[derive(Debug, Clone, Serialize, Deserialize)]

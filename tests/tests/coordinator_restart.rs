@@ -19,7 +19,7 @@ fn checkpointed_iterations(data: &std::path::Path, run: &str) -> u64 {
     let text = std::fs::read_to_string(data.join("runs").join(run).join("checkpoint.json"))
         .expect("checkpoint exists");
     let v: serde_json::Value = serde_json::from_str(&text).expect("checkpoint is JSON");
-    v["cgps"]["iteration"].as_u64().expect("an iteration counter")
+    v["cgps"]["run"]["iteration"].as_u64().expect("an iteration counter")
 }
 
 #[tokio::test(flavor = "multi_thread")]
