@@ -7,7 +7,7 @@ use cgps_proto::client::{self, ClientOptions};
 use cgps_proto::pb;
 use cgps_proto::serving;
 use cgps_testkit::procs::free_port;
-use cgps_testkit::services::{Coordinator, Worker};
+use cgps_testkit::services::{Coordinator, Worker, run_cli};
 use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
 use cgps_tests::config;
 use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
@@ -50,6 +50,12 @@ async fn a_tls_coordinator_trains_with_a_worker_and_a_client_that_trust_its_ca()
     submit(&mut c, "over-tls", &config("swimmer-tiny.toml")).await;
     watch_all(&mut c, "over-tls", 0, Duration::from_secs(120)).await;
     assert_eq!(get_run(&mut c, "over-tls").await.state(), pb::RunState::Succeeded);
+
+    // The container healthcheck's probe works against a TLS port when given the CA.
+    let (code, out) = run_cli(&["health", &url, "--tls-ca", &ca_arg]);
+    assert_eq!((code, out.trim()), (Some(0), "SERVING"), "{out}");
+    let (code, out) = run_cli(&["health", &url]);
+    assert_eq!(code, Some(1), "without the CA the handshake fails: {out}");
 
     let mut plain = cgps_tests::clients::coordinator(&format!("http://127.0.0.1:{port}"), None);
     assert!(

@@ -19,6 +19,9 @@ pub struct Args {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 3.0)]
     pub timeout: f64,
+    /// The PEM CA to trust for an https:// server (its certificate's issuer).
+    #[arg(long)]
+    pub tls_ca: Option<std::path::PathBuf>,
 }
 
 /// Probes once.
@@ -27,11 +30,23 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let timeout = Duration::from_secs_f64(args.timeout);
     let url =
         if args.addr.contains("://") { args.addr.clone() } else { format!("http://{}", args.addr) };
+    let tls = match &args.tls_ca {
+        Some(ca) => Some(cgps_proto::serving::client_tls(ca).map_err(|e| {
+            anyhow::anyhow!("reading the TLS CA {}: {e}", ca.display())
+        })?),
+        None => None,
+    };
+    anyhow::ensure!(
+        tls.is_none() || url.starts_with("https://"),
+        "--tls-ca needs an https:// URL, got {url}"
+    );
     let check = async {
-        let channel = tonic::transport::Endpoint::from_shared(url.clone())?
-            .connect_timeout(timeout)
-            .connect()
-            .await?;
+        let mut endpoint =
+            tonic::transport::Endpoint::from_shared(url.clone())?.connect_timeout(timeout);
+        if let Some(tls) = tls {
+            endpoint = endpoint.tls_config(tls)?;
+        }
+        let channel = endpoint.connect().await?;
         let mut client = HealthClient::new(channel);
         let resp = client.check(HealthCheckRequest { service: args.service.clone() }).await?;
         anyhow::Ok(resp.into_inner().status())
