@@ -83,8 +83,11 @@ pub async fn run_coordinator(
     let (health, health_service) = serving::health().await;
     health.set_serving::<CoordinatorServer<CoordinatorApi>>().await;
     health.set_serving::<WorkerRegistryServer<RegistryApi>>().await;
-    let reflection = serving::reflection()
-        .map_err(|e| CoordinatorError::Internal(format!("reflection: {e}")))?;
+    let services = ["cgps.v1.Coordinator", "cgps.v1.WorkerRegistry", "grpc.health.v1.Health"];
+    let reflection_error =
+        |e: serving::ReflectionError| CoordinatorError::Internal(format!("reflection: {e}"));
+    let reflection = serving::reflection_v1(&services).map_err(reflection_error)?;
+    let reflection_v1alpha = serving::reflection_v1alpha(&services).map_err(reflection_error)?;
     let auth = ServerAuth::new(settings.token.as_deref());
     let client_api = CoordinatorServer::new(CoordinatorApi::new(runs.clone()))
         .max_decoding_message_size(MAX_CLIENT_MESSAGE_BYTES)
@@ -113,6 +116,7 @@ pub async fn run_coordinator(
     let served = builder
         .add_service(health_service)
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         .add_service(InterceptedService::new(client_api, auth.clone()))
         .add_service(InterceptedService::new(registry_api, auth))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), stopping)

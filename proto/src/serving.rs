@@ -54,17 +54,49 @@ pub async fn health() -> (
     (reporter, service)
 }
 
-/// Server reflection (v1) over `cgps.v1` and grpc.health.v1.
-pub fn reflection() -> Result<
+/// Why a reflection service could not be built (a bad descriptor set).
+pub use tonic_reflection::server::Error as ReflectionError;
+
+/// The reflection services' own names, which [`reflection_v1`] and [`reflection_v1alpha`]
+/// advertise besides a server's services.
+const REFLECTION_SERVICES: [&str; 2] =
+    ["grpc.reflection.v1.ServerReflection", "grpc.reflection.v1alpha.ServerReflection"];
+
+/// A reflection builder over the descriptors of `cgps.v1` and grpc.health.v1 that advertises
+/// only `services` (the ones the server really serves, so that a coordinator does not list
+/// `cgps.v1.Worker`) and the reflection services.
+fn reflection_builder(services: &[&str]) -> tonic_reflection::server::Builder<'static> {
+    services.iter().chain(&REFLECTION_SERVICES).fold(
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(crate::pb::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET),
+        |b, name| b.with_service_name(*name),
+    )
+}
+
+/// Server reflection, protocol v1, advertising `services`.
+pub fn reflection_v1(
+    services: &[&str],
+) -> Result<
     tonic_reflection::server::v1::ServerReflectionServer<
         impl tonic_reflection::server::v1::ServerReflection,
     >,
     tonic_reflection::server::Error,
 > {
-    tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(crate::pb::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
+    reflection_builder(services).build_v1()
+}
+
+/// Server reflection, protocol v1alpha, which many clients still speak (Python's
+/// `grpcio-reflection` among them), advertising `services`.
+pub fn reflection_v1alpha(
+    services: &[&str],
+) -> Result<
+    tonic_reflection::server::v1alpha::ServerReflectionServer<
+        impl tonic_reflection::server::v1alpha::ServerReflection,
+    >,
+    tonic_reflection::server::Error,
+> {
+    reflection_builder(services).build_v1alpha()
 }
 
 /// Serves `GET /metrics` (Prometheus text format 0.0.4) on `listener` until `shutdown`

@@ -137,6 +137,38 @@ async fn reflection_lists_the_services_and_cancel_stops_a_run() {
     for s in ["cgps.v1.Coordinator", "cgps.v1.WorkerRegistry", "grpc.health.v1.Health"] {
         assert!(names.iter().any(|n| n == s), "{s} in {names:?}");
     }
+    assert!(!names.iter().any(|n| n == "cgps.v1.Worker"), "the coordinator serves no Worker");
+    // The older protocol version, which many clients speak, lists the same services.
+    {
+        use tonic_reflection::pb::v1alpha::ServerReflectionRequest;
+        use tonic_reflection::pb::v1alpha::server_reflection_client::ServerReflectionClient;
+        use tonic_reflection::pb::v1alpha::server_reflection_request::MessageRequest;
+        use tonic_reflection::pb::v1alpha::server_reflection_response::MessageResponse;
+        let channel = tonic::transport::Endpoint::from_shared(coordinator.url.clone())
+            .expect("url")
+            .connect()
+            .await
+            .expect("connect");
+        let request = ServerReflectionRequest {
+            host: String::new(),
+            message_request: Some(MessageRequest::ListServices(String::new())),
+        };
+        let mut stream = ServerReflectionClient::new(channel)
+            .server_reflection_info(tokio_stream::iter([request]))
+            .await
+            .expect("v1alpha reflection")
+            .into_inner();
+        let response =
+            tokio_stream::StreamExt::next(&mut stream).await.expect("an answer").expect("ok");
+        let Some(MessageResponse::ListServicesResponse(list)) = response.message_response else {
+            panic!("not a service list")
+        };
+        let alpha: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
+        let (mut a, mut b) = (alpha.clone(), names.clone());
+        a.sort();
+        b.sort();
+        assert_eq!(a, b, "v1 and v1alpha list the same services");
+    }
 
     let mut c = clients::coordinator(&coordinator.url, None);
     submit(&mut c, "to-cancel", &config("swimmer-slow.toml")).await;

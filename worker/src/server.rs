@@ -102,8 +102,13 @@ pub async fn run_worker(
 
     let (health, health_service) = serving::health().await;
     health.set_serving::<WorkerServer<WorkerService>>().await;
-    let reflection = serving::reflection()
-        .map_err(|e| WorkerError::Setting { name: "reflection".into(), reason: e.to_string() })?;
+    let services = ["cgps.v1.Worker", "grpc.health.v1.Health"];
+    let reflection_error = |e: serving::ReflectionError| WorkerError::Setting {
+        name: "reflection".into(),
+        reason: e.to_string(),
+    };
+    let reflection = serving::reflection_v1(&services).map_err(reflection_error)?;
+    let reflection_v1alpha = serving::reflection_v1alpha(&services).map_err(reflection_error)?;
     let worker = WorkerServer::new(WorkerService::new(state.clone(), runner))
         .max_decoding_message_size(MAX_JOB_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_JOB_MESSAGE_BYTES);
@@ -150,6 +155,7 @@ pub async fn run_worker(
     builder
         .add_service(health_service)
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         .add_service(InterceptedService::new(worker, ServerAuth::new(settings.token.as_deref())))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), drained)
         .await?;

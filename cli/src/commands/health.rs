@@ -31,9 +31,10 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let url =
         if args.addr.contains("://") { args.addr.clone() } else { format!("http://{}", args.addr) };
     let tls = match &args.tls_ca {
-        Some(ca) => Some(cgps_proto::serving::client_tls(ca).map_err(|e| {
-            anyhow::anyhow!("reading the TLS CA {}: {e}", ca.display())
-        })?),
+        Some(ca) => Some(
+            cgps_proto::serving::client_tls(ca)
+                .map_err(|e| anyhow::anyhow!("reading the TLS CA {}: {e}", ca.display()))?,
+        ),
         None => None,
     };
     anyhow::ensure!(
