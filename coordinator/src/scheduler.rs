@@ -42,6 +42,17 @@ enum Outcome {
     Fatal(String),
 }
 
+/// Whether a failed call is the job's deadline passing: `DEADLINE_EXCEEDED` from the worker,
+/// or the client's own `grpc-timeout` timer, which tonic reports as `CANCELLED` with the
+/// message of its `TimeoutExpired` error.
+fn is_deadline(status: &tonic::Status) -> bool {
+    match status.code() {
+        Code::DeadlineExceeded => true,
+        Code::Cancelled => status.message() == tonic::TimeoutExpired(()).to_string(),
+        _ => false,
+    }
+}
+
 /// Whether a worker's status means the job itself is bad (no retry can help). `UNIMPLEMENTED`
 /// is not among them: a worker serves `OptimizeTrajectory`, so that answer means the address
 /// is not a worker of this protocol (a mistaken or hostile registration), and the worker is
@@ -242,7 +253,9 @@ impl Scheduler {
                             Code::Unavailable if status.message().contains("draining") => {
                                 lease.mark_not_accepting()
                             }
-                            Code::DeadlineExceeded => {}
+                            // The job's deadline passed: the worker is slow, not lost (a dead
+                            // one fails the call at once, or stops heartbeating).
+                            _ if is_deadline(&status) => {}
                             // Busy with jobs this pool did not lease (a previous coordinator's
                             // jobs still running after a restart): wait for its heartbeat to
                             // report a free slot instead of re-dispatching at once.

@@ -3,7 +3,8 @@
 //! key is dropped and the job re-dispatched until it runs out of attempts, a good runner's
 //! results come back one per condition, sorted, and a worker still busy with a dead
 //! coordinator's job is waited for rather than spun through the job's attempts; an address
-//! that is not a worker (`UNIMPLEMENTED`) is dropped and its job runs on a real one.
+//! that is not a worker (`UNIMPLEMENTED`) is dropped and its job runs on a real one; a job
+//! past its deadline is retried without dropping its (slow, not lost) worker.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -259,4 +260,21 @@ async fn an_address_that_is_not_a_worker_is_dropped_and_its_job_runs_elsewhere()
     assert_eq!(results.len(), 2);
     assert_eq!(runner.calls.load(Ordering::SeqCst), 2, "both jobs ran on the real worker");
     assert!(scheduler.metrics.jobs_retried.get() >= 1);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_job_past_its_deadline_is_retried_without_dropping_the_worker() {
+    let (mut scheduler, runner, _stop) = setup(Answer::Slow, 1).await;
+    // The deadline passes while the worker computes (SLOW is 800 ms); one attempt only, so
+    // the run ends at once and the pool can be inspected.
+    scheduler.job_timeout = Duration::from_millis(200);
+    scheduler.max_attempts = 1;
+    let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let e = scheduler
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .await
+        .expect_err("out of attempts");
+    assert!(matches!(e, CoordinatorError::JobFailed { .. }), "{e}");
+    assert_eq!(runner.calls.load(Ordering::SeqCst), 1);
+    assert_eq!(scheduler.pool.alive(), 1, "a slow worker is not a lost one");
 }
