@@ -172,8 +172,20 @@ async fn reflection_lists_the_services_and_cancel_stops_a_run() {
 
     let mut c = clients::coordinator(&coordinator.url, None);
     submit(&mut c, "to-cancel", &config("swimmer-slow.toml")).await;
+    // Cancelled once it is iterating, so that the reply can say the run stopped.
+    let mut stream = c
+        .watch_run(pb::WatchRunRequest { run_id: "to-cancel".into(), from_sequence: 0 })
+        .await
+        .expect("watch")
+        .into_inner();
+    while let Some(event) = tokio_stream::StreamExt::next(&mut stream).await {
+        if matches!(event.expect("event").kind, Some(pb::run_event::Kind::Iteration(_))) {
+            break;
+        }
+    }
     let (code, out) = run_cli(&["cancel", "to-cancel", "--coordinator", &coordinator.url]);
     assert_eq!(code, Some(0), "{out}");
+    assert_eq!(out.trim(), "to-cancel cancelled", "the reply carries the stopped state");
     let events = watch_all(&mut c, "to-cancel", 0, Duration::from_secs(120)).await;
     assert_eq!(states(&events).last().map(|s| s.0), Some(pb::RunState::Cancelled));
     assert_eq!(get_run(&mut c, "to-cancel").await.state(), pb::RunState::Cancelled);

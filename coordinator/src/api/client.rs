@@ -35,6 +35,9 @@ impl CoordinatorApi {
     }
 }
 
+/// How long `CancelRun` waits for the run to stop before it answers.
+const CANCEL_REPLY_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+
 /// Checks a client-chosen run id: 1–64 characters of `[A-Za-z0-9._-]`, not starting with a
 /// dot (ids name directories under the data dir).
 pub fn check_run_id(id: &str) -> Result<(), Status> {
@@ -144,6 +147,19 @@ impl Coordinator for CoordinatorApi {
         let run = self.run(&request.get_ref().run_id)?;
         if !run.state().is_terminal() {
             run.cancel();
+            // Answer with the state the cancel leads to, not the one it interrupts: a run
+            // between or inside job rounds stops within moments. One busy with work that does
+            // not look at the signal (its start-up) is answered with its state after the wait
+            // and stops when that work ends.
+            let mut changed = run.subscribe();
+            let stopped = async {
+                while !run.state().is_terminal() {
+                    if changed.changed().await.is_err() {
+                        break;
+                    }
+                }
+            };
+            let _ = tokio::time::timeout(CANCEL_REPLY_WAIT, stopped).await;
         }
         Ok(Response::new(run.to_pb()))
     }
