@@ -3,6 +3,7 @@
 
 use cgps_core::CoreError;
 use cgps_core::cgps::CgpsConfig;
+use cgps_proto::limits::{MAX_DIM, MAX_JOB_ITERATIONS};
 use cgps_sim::TaskSpec;
 use serde::{Deserialize, Serialize};
 
@@ -128,6 +129,27 @@ impl RunConfig {
             }
             _ => ConfigError::new("config.cgps", e.to_string()),
         })?;
+        self.check_job_limits()
+    }
+
+    /// The counts every job of the run will carry, against the limits its receiver checks
+    /// (`cgps_proto::limits`): refused here, at submit, rather than by the first worker.
+    fn check_job_limits(&self) -> Result<(), ConfigError> {
+        let b = &self.cgps.baselines;
+        let counts = [
+            ("samples_per_condition", self.cgps.samples_per_condition, MAX_DIM),
+            ("inner_iterations", self.cgps.inner_iterations, MAX_JOB_ITERATIONS),
+            ("baselines.cwr_rollouts", b.cwr_rollouts, MAX_DIM),
+            ("baselines.dagger_rollouts", b.dagger_rollouts, MAX_DIM),
+        ];
+        for (name, value, max) in counts {
+            if value > max {
+                return Err(ConfigError::new(
+                    format!("config.cgps.{name}"),
+                    format!("{value} exceeds the limit {max} of one job"),
+                ));
+            }
+        }
         Ok(())
     }
 

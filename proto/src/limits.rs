@@ -20,6 +20,13 @@ pub const MAX_CLIENT_MESSAGE_BYTES: usize = 4 << 20;
 /// config is named as a field violation rather than a transport error.
 pub const MAX_CONFIG_BYTES: usize = 1 << 20;
 
+/// The largest horizon, state or action dimension, and the largest sample or rollout count,
+/// accepted from the wire.
+pub const MAX_DIM: usize = 100_000;
+
+/// The most Algorithm 2 iterations one job may ask for.
+pub const MAX_JOB_ITERATIONS: usize = 10_000;
+
 /// The number of doubles of one walker-sized job payload for horizon `t`, state dimension
 /// `n` and action dimension `m` (the q_i part only): T × (n + m + nm + m² + n²).
 pub fn trajectory_doubles(t: usize, n: usize, m: usize) -> usize {

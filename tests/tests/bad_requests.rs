@@ -175,6 +175,21 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
         "config.task.horizon",
     )
     .await;
+    // Limits a job would hit on the worker are checked at submit.
+    expect_field(
+        &mut c,
+        "a billion samples",
+        with("samples_per_condition = 4", "samples_per_condition = 1000000000"),
+        "config.cgps.samples_per_condition",
+    )
+    .await;
+    expect_field(
+        &mut c,
+        "too many inner iterations",
+        with("samples_per_condition = 4", "samples_per_condition = 4\ninner_iterations = 100000"),
+        "config.cgps.inner_iterations",
+    )
+    .await;
     expect_field(&mut c, "typo", with("iterations = 2", "iteratons = 2"), "config.cgps").await;
     expect_field(&mut c, "not toml", "[task\nrobot = ".to_string(), "config").await;
     expect_field(

@@ -15,14 +15,12 @@ use serde::{Deserialize, Serialize};
 
 use super::packing::{dim, pack_vectors, unpack_vectors, wire};
 use super::trajectory::{MAX_DIM, pack_owned_samples, pack_samples, unpack_samples};
+use crate::limits::MAX_JOB_ITERATIONS;
 use crate::pb;
 use crate::status::FieldError;
 
 /// The version of the `params_json` envelope this build writes and reads.
 pub const PARAMS_VERSION: u32 = 1;
-
-/// Most Algorithm 2 iterations a job may ask for.
-const MAX_ITERATIONS: usize = 10_000;
 
 /// `OptimizeWork.params_json`.
 #[derive(Serialize, Deserialize)]
@@ -123,7 +121,7 @@ impl TryFrom<pb::OptimizeWork> for OptimizeWork {
         Ok(OptimizeWork {
             constraint,
             cost_scale: p.cost_scale,
-            iterations: dim("iterations", p.iterations, MAX_ITERATIONS)?,
+            iterations: dim("iterations", p.iterations, MAX_JOB_ITERATIONS)?,
             samples: dim("samples", p.samples, MAX_DIM)?,
             sample_source: params.sample_source,
             traj_opt: params.traj_opt,

@@ -12,8 +12,7 @@ use crate::doubles::{Doubles, Slices};
 use crate::pb;
 use crate::status::FieldError;
 
-/// The largest horizon, state or action dimension accepted from the wire.
-pub const MAX_DIM: usize = 100_000;
+pub use crate::limits::MAX_DIM;
 
 /// A per-step field of q_i.
 #[derive(Clone, Copy)]
