@@ -27,6 +27,8 @@ pub struct DriverContext {
     pub data_dir: PathBuf,
     /// The metrics.
     pub metrics: Arc<Metrics>,
+    /// Runs that may be pending or running at once.
+    pub max_active_runs: usize,
 }
 
 async fn blocking<T: Send + 'static>(

@@ -21,6 +21,9 @@ pub enum SubmitError {
     /// The first checkpoint could not be written.
     #[error("{0}")]
     Storage(#[from] CoordinatorError),
+    /// As many runs as the coordinator allows are pending or running.
+    #[error("{0} runs are pending or running, the most this coordinator takes at once")]
+    Full(usize),
 }
 
 /// All runs.
@@ -105,6 +108,10 @@ impl RunRegistry {
                 } else {
                     Err(SubmitError::Conflict(run_id))
                 };
+            }
+            let active = runs.values().filter(|r| !r.state().is_terminal()).count();
+            if active >= self.ctx.max_active_runs {
+                return Err(SubmitError::Full(active));
             }
             runs.insert(run_id.clone(), handle.clone());
         }

@@ -55,6 +55,7 @@ pub async fn run_coordinator(
         scheduler,
         data_dir: settings.data_dir.clone(),
         metrics: metrics.clone(),
+        max_active_runs: settings.max_active_runs.max(1),
     });
     let runs = RunRegistry::new(ctx);
     let resumed = runs.resume_all();

@@ -22,6 +22,9 @@ pub struct CoordinatorSettings {
     pub heartbeat_timeout: Duration,
     /// Attempts per job before the run fails (default 8).
     pub max_attempts: u32,
+    /// Runs that may be pending or running at once (default 16); a submission past it is
+    /// `RESOURCE_EXHAUSTED`, so that one client cannot queue unbounded work.
+    pub max_active_runs: usize,
 }
 
 impl Default for CoordinatorSettings {
@@ -34,6 +37,7 @@ impl Default for CoordinatorSettings {
             job_timeout: Duration::from_secs(600),
             heartbeat_timeout: Duration::from_secs(10),
             max_attempts: 8,
+            max_active_runs: 16,
         }
     }
 }

@@ -103,7 +103,7 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
         dir.path(),
         &dir.path().join("data"),
         free_port(),
-        &["--auth-token-file", token_arg],
+        &["--auth-token-file", token_arg, "--max-active-runs", "1"],
         &[],
     );
     let _workers: Vec<Worker> = (0..2)
@@ -127,6 +127,21 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
 
     let good = config("swimmer-slow.toml");
     submit(&mut c, "good", &good).await;
+    // One active run at a time on this coordinator: another is refused while "good" runs,
+    // and "good" itself can still be resubmitted (idempotently).
+    let second = c
+        .submit_run(pb::SubmitRunRequest {
+            run_id: "second".into(),
+            config_toml: config("swimmer-tiny.toml"),
+        })
+        .await;
+    let second = second.expect_err("over the limit");
+    assert_eq!(second.code(), Code::ResourceExhausted, "{second:?}");
+    let again = c
+        .submit_run(pb::SubmitRunRequest { run_id: "good".into(), config_toml: good.clone() })
+        .await
+        .expect("the same run again");
+    assert!(!again.into_inner().created);
 
     let tiny = config("swimmer-tiny.toml");
     let with = |find: &str, replace: &str| {

@@ -48,6 +48,9 @@ pub struct Args {
     /// A worker silent for this many seconds is dropped.
     #[arg(long, default_value_t = 10.0)]
     pub heartbeat_timeout: f64,
+    /// Runs that may be pending or running at once; past it, SubmitRun is RESOURCE_EXHAUSTED.
+    #[arg(long, default_value_t = 16)]
+    pub max_active_runs: usize,
 }
 
 fn seconds(flag: &str, v: f64) -> anyhow::Result<Duration> {
@@ -73,6 +76,10 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         worker_tls_ca: args.worker_tls_ca,
         job_timeout: seconds("--job-timeout", args.job_timeout)?,
         heartbeat_timeout: seconds("--heartbeat-timeout", args.heartbeat_timeout)?,
+        max_active_runs: {
+            anyhow::ensure!(args.max_active_runs >= 1, "--max-active-runs must be at least 1");
+            args.max_active_runs
+        },
         ..CoordinatorSettings::default()
     };
     if settings.token.is_none() {

@@ -85,6 +85,7 @@ impl Coordinator for CoordinatorApi {
                 Err(Status::already_exists(format!("run {id} exists with a different config")))
             }
             Err(SubmitError::Storage(e)) => Err(Status::internal(e.to_string())),
+            Err(e @ SubmitError::Full(_)) => Err(Status::resource_exhausted(e.to_string())),
         }
     }
 
