@@ -123,6 +123,22 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
     let said = coordinator.proc.wait_log("bad bearer token", Duration::from_secs(20));
     assert!(said.contains("127.0.0.1:"), "the coordinator names the peer: {said}");
     drop(refused);
+    // A worker of another protocol version is refused, and the coordinator says so.
+    let options = cgps_proto::client::ClientOptions { tls: None, token: Some(TOKEN.into()) };
+    let channel = cgps_proto::client::lazy_channel(&coordinator.url, &options).expect("channel");
+    let refusal = cgps_proto::client::registry(channel)
+        .register(pb::RegisterRequest {
+            worker_id: "from-the-future".into(),
+            advertise_url: "http://127.0.0.1:9".into(),
+            max_jobs: 1,
+            protocol_version: cgps_proto::PROTOCOL_VERSION + 1,
+        })
+        .await
+        .expect_err("another protocol");
+    assert_eq!(refusal.code(), Code::FailedPrecondition, "{refusal:?}");
+    let said =
+        coordinator.proc.wait_log("refused a worker's registration", Duration::from_secs(20));
+    assert!(said.contains("from-the-future") && said.contains("127.0.0.1:"), "{said}");
     let mut c = clients::coordinator(&coordinator.url, Some(TOKEN));
 
     let good = config("swimmer-slow.toml");

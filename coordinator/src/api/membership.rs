@@ -30,12 +30,15 @@ impl WorkerRegistry for RegistryApi {
         &self,
         request: Request<pb::RegisterRequest>,
     ) -> Result<Response<pb::RegisterResponse>, Status> {
+        let peer = request.remote_addr().map_or_else(|| "unknown".into(), |a| a.to_string());
         let pb::RegisterRequest { worker_id, advertise_url, max_jobs, protocol_version } =
             request.into_inner();
         if protocol_version != PROTOCOL_VERSION {
-            return Err(Status::failed_precondition(format!(
+            let reason = format!(
                 "worker speaks protocol {protocol_version}, this coordinator speaks {PROTOCOL_VERSION}"
-            )));
+            );
+            tracing::warn!(%peer, worker = %worker_id, %reason, "refused a worker's registration");
+            return Err(Status::failed_precondition(reason));
         }
         if worker_id.is_empty() || worker_id.len() > 256 {
             return Err(invalid_argument("worker_id", "must be 1-256 characters"));
