@@ -1,7 +1,7 @@
 //! The results page's generated part and how it is kept apart from the hand-written rest.
 //!
 //! The generated part lies between two marker lines, [`BEGIN`] and [`END`]. `cgps experiment`
-//! replaces what is between them and leaves every byte outside them as it was, so the page's
+//! replaces what is between them and leaves every byte outside them unchanged, so the page's
 //! hand-written sections (its introduction, "Shipped configs", the discussion) can sit above
 //! and below the generated part and are never touched. A marker counts only as a whole line
 //! (a trailing `\r` allowed), so prose may name the markers inline.

@@ -19,15 +19,15 @@ use serde::Deserialize;
 
 /// One task × method's run, trained now or earlier.
 pub struct Run {
-    /// The method it was trained with.
+    /// The method that trained it.
     pub method: Algorithm,
-    /// The config it was trained on (the task's, with the method set).
+    /// The config of its training (the task's, with the method set).
     pub config: RunConfig,
     /// The run directory `cgps train` wrote (`policy.json`, `events.jsonl`, `renders/`).
     pub run_dir: PathBuf,
     /// One record per iteration, from `events.jsonl` (empty if the run wrote none).
     pub records: Vec<IterationRecord>,
-    /// The training's wall time, s (0 when it was never measured).
+    /// The training's wall time, s (0 when not measured).
     pub seconds: f64,
     /// Whether it was trained now, rather than found finished.
     pub trained: bool,

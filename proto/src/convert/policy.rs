@@ -8,7 +8,6 @@
 use cgps_core::CoreError;
 use cgps_core::PolicyLinearization;
 use cgps_core::policy::{GaussianMlpPolicy, LayerParts, Mirror, PolicyParts};
-use nalgebra::DMatrix;
 
 use super::packing::{check_len, dim, wire};
 use super::trajectory::MAX_DIM;
@@ -62,13 +61,11 @@ impl TryFrom<pb::Policy> for GaussianMlpPolicy {
             let cols = dim(&field("inputs"), layer.inputs, MAX_DIM)?;
             check_len(&field("weights"), &layer.weights, rows, cols)?;
             check_len(&field("bias"), &layer.bias, 1, rows)?;
-            let row_major = DMatrix::from_column_slice(rows, cols, &layer.weights).transpose();
-            layers.push(LayerParts {
-                rows,
-                cols,
-                weight: row_major.as_slice().to_vec(),
-                bias: layer.bias,
-            });
+            let column_major = &layer.weights;
+            let weight = (0..rows)
+                .flat_map(|i| (0..cols).map(move |j| column_major[i + j * rows]))
+                .collect();
+            layers.push(LayerParts { rows, cols, weight, bias: layer.bias });
         }
         let index = |i: u32| i as usize;
         let parts = PolicyParts {
