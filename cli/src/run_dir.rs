@@ -36,7 +36,7 @@ impl RunDir {
         writeln!(
             progress,
             "iteration,cost_q,cost_policy,cost_policy_test,kl,lambda_min,lambda_mean,lambda_max,cost_scale,fit_loss,\
-             seconds_total,seconds_jobs,seconds_fit,seconds_duals,seconds_evaluate"
+             seconds_total,seconds_jobs,seconds_fit,seconds_duals,seconds_evaluate,ess_min,ess_mean"
         )?;
         let events = BufWriter::new(File::create(path.join("events.jsonl"))?);
         Ok(Self { path: path.to_path_buf(), progress, events, records: Vec::new() })
@@ -48,9 +48,14 @@ impl RunDir {
             Some(Kind::Iteration(r)) => {
                 let r = IterationRecord::from(r.clone());
                 let t = &r.timings;
+                // Empty for the methods without importance weights.
+                let (ess_min, ess_mean) = r
+                    .effective_sample_size_summary()
+                    .map(|(min, mean)| (min.to_string(), mean.to_string()))
+                    .unwrap_or_default();
                 writeln!(
                     self.progress,
-                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                     r.iteration,
                     mean(&r.cost_q),
                     mean(&r.cost_policy),
@@ -65,7 +70,9 @@ impl RunDir {
                     t.jobs_wall,
                     t.fit,
                     t.duals,
-                    t.evaluate
+                    t.evaluate,
+                    ess_min,
+                    ess_mean
                 )?;
                 self.progress.flush()?;
                 let line = json!({ "sequence": e.sequence, "unix_ms": e.unix_ms, "iteration": r });

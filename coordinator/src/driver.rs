@@ -134,7 +134,12 @@ fn step(
     results: Vec<TrajectoryResult>,
 ) -> Result<IterationRecord, CoordinatorError> {
     let record = cgps.complete_iteration(results, task)?;
-    tracing::info!(loss = record.fit_loss, "policy fitted");
+    match record.effective_sample_size_summary() {
+        Some((min, mean)) => {
+            tracing::info!(loss = record.fit_loss, ess_min = min, ess_mean = mean, "policy fitted")
+        }
+        None => tracing::info!(loss = record.fit_loss, "policy fitted"),
+    }
     Ok(record)
 }
 
@@ -149,6 +154,9 @@ fn update_metrics(metrics: &Metrics, run: &str, record: &IterationRecord) {
     metrics.cost_policy.get_or_create(&label).set(mean(&record.cost_policy));
     metrics.kl.get_or_create(&label).set(mean(&record.kl));
     metrics.lambda_mean.get_or_create(&label).set(record.lambda.mean);
+    if let Some((min, _)) = record.effective_sample_size_summary() {
+        metrics.ess_min.get_or_create(&label).set(min);
+    }
     metrics.policy_fit.observe(record.timings.fit);
 }
 

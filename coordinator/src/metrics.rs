@@ -49,6 +49,9 @@ pub struct Metrics {
     pub kl: Family<RunLabel, FloatGauge>,
     /// `cgps_run_lambda_mean{run}`: mean λ_t.
     pub lambda_mean: Family<RunLabel, FloatGauge>,
+    /// `cgps_run_effective_sample_size_min{run}`: the smallest effective sample size of the
+    /// importance weights over conditions and time steps (ISGPS runs only).
+    pub ess_min: Family<RunLabel, FloatGauge>,
 }
 
 impl Default for Metrics {
@@ -75,6 +78,7 @@ impl Metrics {
             cost_policy: Family::default(),
             kl: Family::default(),
             lambda_mean: Family::default(),
+            ess_min: Family::default(),
             registry: Registry::default(),
         };
         r.register(
@@ -121,6 +125,11 @@ impl Metrics {
         );
         r.register("cgps_run_kl", "Mean KL divergence between policy and q_i", m.kl.clone());
         r.register("cgps_run_lambda_mean", "Mean dual variable lambda_t", m.lambda_mean.clone());
+        r.register(
+            "cgps_run_effective_sample_size_min",
+            "Smallest effective sample size of the importance weights (ISGPS)",
+            m.ess_min.clone(),
+        );
         Self { registry: r, ..m }
     }
 

@@ -15,7 +15,7 @@ use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
 use cgps_core::cgps::{
-    JobTimings, JobWork, OptimizeWork, TrajectoryJob, TrajectoryResult, ValidJob,
+    JobTimings, JobWork, Objective, OptimizeWork, TrajectoryJob, TrajectoryResult, ValidJob,
 };
 use cgps_proto::client::ClientOptions;
 use cgps_proto::pb;
@@ -68,6 +68,7 @@ impl JobRunner for TestRunner {
                 .map(|x| DMatrix::from_columns(&[x.clone(), x.clone()]))
                 .collect(),
             rollouts: Vec::new(),
+            rollout_draws: Vec::new(),
             nominal_cost: job.condition as f64,
             report: None,
             timings: JobTimings::default(),
@@ -83,12 +84,13 @@ fn job(condition: usize) -> ValidJob {
         seed: 1,
         q,
         work: JobWork::Optimize(OptimizeWork {
-            constraint: None,
+            objective: Objective::Cost,
             cost_scale: 1.0,
             iterations: 1,
             samples: 2,
             sample_source: Default::default(),
             traj_opt: Default::default(),
+            rollouts: Vec::new(),
         }),
     })
     .expect("a valid job")

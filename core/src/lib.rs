@@ -6,6 +6,7 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`dynamics`], [`cost`], [`policy_linearization`], [`problem`] | the traits the algorithm is written against |
+//! | [`likelihood_cost`] | ℓ − log π_θ, the cost of variational GPS's E-step |
 //! | [`trajectory`], [`linear_dynamics`], [`quadratic_cost`] | the checked data types of Section 3.1 |
 //! | [`linearize`] | finite-difference linearization of any [`Dynamics`] along a trajectory |
 //! | [`linalg`] | allocation-free dense kernels: Cholesky, small products, Jacobi eigendecomposition |
@@ -31,6 +32,7 @@ pub mod error;
 pub mod fit;
 pub mod ilqg;
 pub mod kl;
+pub mod likelihood_cost;
 pub mod linalg;
 pub mod linear_dynamics;
 pub mod linearize;

@@ -20,8 +20,12 @@ fn cwr_weights_match_hand_computation() {
 
 #[test]
 fn cwr_weights_are_per_condition() {
-    let rollout =
-        |cost: f64| Rollout { states: vec![dvector![cost]], actions: vec![dvector![1.0]], cost };
+    let rollout = |cost: f64| Rollout {
+        states: vec![dvector![cost]],
+        actions: vec![dvector![1.0]],
+        costs: vec![cost],
+        cost,
+    };
     // Condition 0's costs are far above condition 1's, yet each condition's best rollout
     // gets weight 1.
     let data = cwr_training_set(
@@ -64,8 +68,12 @@ fn dagger_weight_is_the_relative_density_under_q() {
 #[test]
 fn dagger_labels_are_the_oracle_mean_action() {
     let q = one_step_q();
-    let rollout =
-        Rollout { states: vec![dvector![3.0, 1.0]], actions: vec![DVector::zeros(1)], cost: 0.0 };
+    let rollout = Rollout {
+        states: vec![dvector![3.0, 1.0]],
+        actions: vec![DVector::zeros(1)],
+        costs: vec![0.0],
+        cost: 0.0,
+    };
     let labelled = dagger_label(&q, 0, &[rollout], 1e-12).expect("labels");
     // û + K (x − x̂) = 0.5 + 2·2 − 1·1 = 3.5.
     assert_eq!(labelled.len(), 1);

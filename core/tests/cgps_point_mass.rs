@@ -123,25 +123,41 @@ fn no_constraint_ablation_holds_lambda() {
     assert!(records.iter().all(|r| r.lambda == l0), "λ moved in the unconstrained ablation");
 }
 
+/// Every method's state (ISGPS's sample pools, w_r and θ*; DAGGER's data set) survives a
+/// checkpoint: a run resumed from one ends bitwise where the uninterrupted run ends.
 #[test]
 fn checkpoint_round_trip_resumes_bitwise() {
     let task = PointMassTask::new();
-    let config = config(Algorithm::Cgps, 4);
-    let q0 = initial_trajectories(&task, &config);
-    let mut straight = Cgps::new(config.clone(), q0.clone(), 4, 2, vec![0, 1, 2, 3]).expect("run");
-    run_in_process(&mut straight, &task, &mut |_| {}).expect("train");
+    for algorithm in [
+        Algorithm::Cgps,
+        Algorithm::Dagger,
+        Algorithm::Isgps,
+        Algorithm::IsgpsAdapted,
+        Algorithm::Vgps,
+    ] {
+        let mut config = config(algorithm, 4);
+        config.isgps.guiding_samples = 6;
+        config.isgps.policy_samples = 4;
+        config.isgps.max_iterations = 30;
+        let q0 = initial_trajectories(&task, &config);
+        let mut straight =
+            Cgps::new(config.clone(), q0.clone(), 4, 2, vec![0, 1, 2, 3]).expect("run");
+        run_in_process(&mut straight, &task, &mut |_| {}).expect("train");
 
-    let mut first_half = Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).expect("run");
-    cgps_core::cgps::run_iteration(&mut first_half, &task).expect("iteration");
-    cgps_core::cgps::run_iteration(&mut first_half, &task).expect("iteration");
-    let saved = serde_json::to_string(&first_half).expect("serialize");
-    let mut resumed: Cgps = serde_json::from_str(&saved).expect("deserialize");
-    run_in_process(&mut resumed, &task, &mut |_| {}).expect("train");
+        let mut first_half = Cgps::new(config, q0, 4, 2, vec![0, 1, 2, 3]).expect("run");
+        cgps_core::cgps::run_iteration(&mut first_half, &task).expect("iteration");
+        cgps_core::cgps::run_iteration(&mut first_half, &task).expect("iteration");
+        let saved = serde_json::to_string(&first_half).expect("serialize");
+        let mut resumed: Cgps = serde_json::from_str(&saved).expect("deserialize");
+        run_in_process(&mut resumed, &task, &mut |_| {}).expect("train");
 
-    let a = straight.policy().expect("policy").params();
-    let b = resumed.policy().expect("policy").params();
-    assert!(a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits()), "resumed θ differs");
-    assert_eq!(straight.history().len(), resumed.history().len());
+        let (a, b) = (straight.policy().expect("policy"), resumed.policy().expect("policy"));
+        let bits = |p: &cgps_core::policy::GaussianMlpPolicy| -> Vec<u64> {
+            p.params().iter().chain(p.sigma_diag().iter()).map(|v| v.to_bits()).collect()
+        };
+        assert_eq!(bits(a), bits(b), "{}: the resumed policy differs", algorithm.name());
+        assert_eq!(straight.history().len(), resumed.history().len());
+    }
 }
 
 #[test]
@@ -169,4 +185,68 @@ fn steps_out_of_order_and_bad_results_are_typed_errors() {
     results[1].samples[0][(2, 3)] = good;
     cgps.apply_results(results).expect("good results are accepted after bad ones");
     assert!(Cgps::new(CgpsConfig::default(), Vec::new(), 4, 2, vec![0]).is_err(), "no conditions");
+}
+
+/// Variational GPS on the point mass: the M-projection brings the policy to the trajectories'
+/// cost within its iterations, on training and on held-out conditions.
+#[test]
+fn variational_gps_policy_matches_its_trajectories() {
+    let (_, records, task) = train(Algorithm::Vgps, 12);
+    let last = records.last().expect("records");
+    for (i, (&cq, &cp)) in last.cost_q.iter().zip(&last.cost_policy).enumerate() {
+        eprintln!("vgps condition {i}: policy {cp:.4}, q {cq:.4}");
+        assert!(cp <= 1.25 * cq, "condition {i}: policy cost {cp} vs trajectory cost {cq}");
+    }
+    for (i, &cost) in last.cost_policy_test.iter().enumerate() {
+        let idle = zero_action_cost(&task, i);
+        eprintln!("vgps held-out {i}: policy {cost:.4}, zero action {idle:.4}");
+        assert!(cost < 0.75 * idle, "held-out {i}: policy cost {cost} vs zero action {idle}");
+    }
+    assert!(records.iter().all(|r| r.effective_sample_size.is_empty()));
+}
+
+/// ISGPS and its adapted variant on the point mass: every iteration reports the effective
+/// sample size of each condition at each step (between 1 and the pool's size), and the
+/// returned policy (θ*) is far better than doing nothing on the held-out conditions.
+#[test]
+fn isgps_reports_effective_sample_sizes_and_returns_a_working_policy() {
+    for algorithm in [Algorithm::Isgps, Algorithm::IsgpsAdapted] {
+        let (_, records, task) = train(algorithm, 6);
+        for r in &records {
+            assert_eq!(r.effective_sample_size.len(), 4, "one profile per training condition");
+            for ess in &r.effective_sample_size {
+                assert_eq!(ess.len(), HORIZON);
+                assert!(ess.iter().all(|&e| (1.0 - 1e-9..=80.0).contains(&e)), "{ess:?}");
+            }
+            let (min, mean) = r.effective_sample_size_summary().expect("a summary");
+            eprintln!(
+                "{} iter {}: cost_pi {:.4} ess min {min:.3} mean {mean:.3}",
+                algorithm.name(),
+                r.iteration,
+                r.cost_policy.iter().sum::<f64>()
+            );
+        }
+        let last = records.last().expect("records");
+        for (i, &cost) in last.cost_policy_test.iter().enumerate() {
+            let idle = zero_action_cost(&task, i);
+            assert!(
+                cost < idle,
+                "{}: held-out {i}: {cost} vs zero action {idle}",
+                algorithm.name()
+            );
+        }
+    }
+}
+
+#[test]
+fn isgps_gives_bitwise_identical_policies_with_one_and_two_threads() {
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(|| train(Algorithm::IsgpsAdapted, 3).0.policy().expect("policy").params())
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(one.iter().zip(two.iter()).all(|(a, b)| a.to_bits() == b.to_bits()), "θ differs");
 }

@@ -116,3 +116,19 @@ pub async fn get_run(c: &mut CoordinatorClient<AuthChannel>, run_id: &str) -> pb
         .expect("the run exists")
         .into_inner()
 }
+
+/// Waits (up to two minutes) until the worker whose `/metrics` is at `addr` runs a job.
+pub fn wait_running(addr: &str) {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let running = prometheus::scrape(addr)
+            .ok()
+            .and_then(|t| prometheus::parse(&t).ok())
+            .and_then(|m| m.value("cgps_worker_jobs_running", &[]));
+        if running.is_some_and(|r| r >= 1.0) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the worker never ran a job");
+        std::thread::sleep(Duration::from_millis(3));
+    }
+}

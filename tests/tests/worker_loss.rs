@@ -3,12 +3,14 @@
 //! final policy is bitwise the one of a run without faults (jobs are deterministic in
 //! (seed, iteration, condition), so which worker ran which attempt does not matter).
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use cgps_proto::pb;
 use cgps_testkit::procs::free_port;
 use cgps_testkit::services::{Coordinator, Worker};
-use cgps_tests::clients::{self, get_run, policy_bits, submit, wait_workers, watch_all};
+use cgps_tests::clients::{
+    self, get_run, policy_bits, submit, wait_running, wait_workers, watch_all,
+};
 use cgps_tests::{config, prometheus};
 
 #[tokio::test(flavor = "multi_thread")]
@@ -56,22 +58,6 @@ async fn sigkill_of_a_worker_mid_job_is_retried_and_the_policy_is_bitwise_unchan
         "final θ bitwise equal to the no-fault run"
     );
     drop(survivor);
-}
-
-/// Waits until the worker whose metrics are at `addr` runs a job.
-fn wait_running(addr: &str) {
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let running = prometheus::scrape(addr)
-            .ok()
-            .and_then(|t| prometheus::parse(&t).ok())
-            .and_then(|m| m.value("cgps_worker_jobs_running", &[]));
-        if running.is_some_and(|r| r >= 1.0) {
-            return;
-        }
-        assert!(Instant::now() < deadline, "the worker never ran a job");
-        std::thread::sleep(Duration::from_millis(3));
-    }
 }
 
 #[tokio::test(flavor = "multi_thread")]

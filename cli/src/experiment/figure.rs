@@ -10,7 +10,8 @@ use crate::plot::{Series, Stroke, cost_plot};
 use crate::run_dir::mean;
 
 /// One colour per method, in the spec's order.
-const COLORS: [&str; 4] = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd"];
+const COLORS: [&str; 7] =
+    ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"];
 
 /// The two renders `cgps train` writes per render iteration, by their names' endings.
 const RENDER_KINDS: [&str; 2] = ["train.svg", "train-animated.svg"];

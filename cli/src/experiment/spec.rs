@@ -8,11 +8,14 @@ use cgps_core::cgps::Algorithm;
 use serde::Deserialize;
 
 /// Every method a spec or `--method` can name.
-pub const ALL_METHODS: [Algorithm; 4] = [
+pub const ALL_METHODS: [Algorithm; 7] = [
     Algorithm::Cgps,
     Algorithm::NoConstraint,
     Algorithm::CostWeightedRegression,
     Algorithm::Dagger,
+    Algorithm::Isgps,
+    Algorithm::IsgpsAdapted,
+    Algorithm::Vgps,
 ];
 
 /// A method by its config name (`cgps`, `dagger`, ...), for `--method`.

@@ -12,7 +12,8 @@ use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
 use cgps_core::cgps::{
-    JobTimings, JobWork, OptimizeWork, PolicyConstraint, TrajectoryJob, TrajectoryResult, ValidJob,
+    JobTimings, JobWork, Objective, OptimizeWork, PolicyConstraint, TrajectoryJob,
+    TrajectoryResult, ValidJob,
 };
 use cgps_core::policy::{GaussianMlpPolicy, PolicyConfig};
 use cgps_core::rng::{self, StreamPurpose};
@@ -72,15 +73,16 @@ pub fn walker_job(
         seed: 1,
         q: q.clone(),
         work: JobWork::Optimize(OptimizeWork {
-            constraint: Some(PolicyConstraint {
+            objective: Objective::Constrained(Box::new(PolicyConstraint {
                 policy: policy.clone(),
                 lambda: vec![1.0; q.horizon()],
-            }),
+            })),
             cost_scale: 1.0,
             iterations: 1,
             samples: SAMPLES,
             sample_source: Default::default(),
             traj_opt: Default::default(),
+            rollouts: Vec::new(),
         }),
     })
     .expect("a valid walker job")
@@ -109,6 +111,7 @@ impl JobRunner for EchoRunner {
             q: job.q.clone(),
             samples,
             rollouts: Vec::new(),
+            rollout_draws: Vec::new(),
             nominal_cost: 1.0,
             report: None,
             timings: JobTimings::default(),

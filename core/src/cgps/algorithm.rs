@@ -26,12 +26,27 @@ pub enum Algorithm {
     /// policy's on-policy states are labelled with the oracle's action, weighted by their
     /// probability under the trajectory distribution, and aggregated over iterations.
     Dagger,
+    /// Baseline: importance-sampled guided policy search (Levine & Koltun 2013). Guiding
+    /// samples from each condition's initial trajectory distribution and on-policy samples
+    /// form a pool; the policy minimizes the regularized importance-sampled cost Φ(θ), and a
+    /// new policy is kept only if its sampled cost improves.
+    Isgps,
+    /// Baseline: adapted ISGPS. As ISGPS, with the guiding distributions re-optimized every
+    /// iteration toward the current policy (iLQG on ℓ − log π_θ) and sampled again.
+    IsgpsAdapted,
+    /// Baseline: variational GPS (Levine & Koltun 2013). The E-step optimizes each q_i by
+    /// maximum-entropy iLQG on ℓ − log π_θ; the M-step fits the policy, mean and covariance,
+    /// by maximum likelihood on q's samples.
+    Vgps,
 }
 
 impl Algorithm {
-    /// Whether trajectory jobs run Algorithm 2 (CGPS and its ablation) rather than rollouts.
+    /// Whether the method's jobs optimize q_i (by Algorithm 2) rather than only roll out.
     pub fn optimizes_trajectories(self) -> bool {
-        matches!(self, Algorithm::Cgps | Algorithm::NoConstraint)
+        matches!(
+            self,
+            Algorithm::Cgps | Algorithm::NoConstraint | Algorithm::IsgpsAdapted | Algorithm::Vgps
+        )
     }
 
     /// The stable name used in configs, metrics and file names.
@@ -41,6 +56,9 @@ impl Algorithm {
             Algorithm::NoConstraint => "no_constraint",
             Algorithm::CostWeightedRegression => "cost_weighted_regression",
             Algorithm::Dagger => "dagger",
+            Algorithm::Isgps => "isgps",
+            Algorithm::IsgpsAdapted => "isgps_adapted",
+            Algorithm::Vgps => "vgps",
         }
     }
 }

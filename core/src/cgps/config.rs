@@ -44,6 +44,8 @@ pub struct CgpsConfig {
     pub cost_schedule: CostSchedule,
     /// Parameters of the baseline algorithms (unused by CGPS).
     pub baselines: BaselineParams,
+    /// Importance-sampled GPS and its adapted variant (`[cgps.isgps]`).
+    pub isgps: IsgpsParams,
 }
 
 impl Default for CgpsConfig {
@@ -62,6 +64,7 @@ impl Default for CgpsConfig {
             duals: DualParams::default(),
             cost_schedule: CostSchedule::default(),
             baselines: BaselineParams::default(),
+            isgps: IsgpsParams::default(),
         }
     }
 }
@@ -90,6 +93,7 @@ impl CgpsConfig {
         prefixed("duals", self.duals.validate())?;
         prefixed("cost_schedule", self.cost_schedule.validate())?;
         prefixed("baselines", self.baselines.validate())?;
+        prefixed("isgps", self.isgps.validate())?;
         Ok(())
     }
 }
@@ -152,6 +156,81 @@ impl BaselineParams {
         }
         if !(self.dagger_state_ridge.is_finite() && self.dagger_state_ridge > 0.0) {
             return bad("dagger_state_ridge", "must be a finite value > 0");
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of importance-sampled guided policy search (ISGPS, Levine & Koltun 2013) and of
+/// its adapted variant; unused by the other methods. docs/baselines.md gives the reason for
+/// each default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IsgpsParams {
+    /// Guiding samples drawn from each condition's guiding distribution when it is made (and,
+    /// for the adapted variant, each time it is re-optimized) (default 20).
+    pub guiding_samples: usize,
+    /// On-policy samples drawn per condition from each new policy (default 10).
+    pub policy_samples: usize,
+    /// The on-policy samples kept per condition in the active set: the lowest-cost ones
+    /// (default 20). Every guiding sample is kept.
+    pub active_policy_samples: usize,
+    /// The initial regularizer weight w_r of −w_r log Z_t (default 1e-2).
+    pub w_r: f64,
+    /// The smallest w_r (default 1e-6).
+    pub w_r_min: f64,
+    /// The largest w_r (default 1.0).
+    pub w_r_max: f64,
+    /// The factor w_r is divided by after an accepted policy and multiplied by after a
+    /// rejected one (default 10).
+    pub w_r_factor: f64,
+    /// The most L-BFGS iterations of one minimization of Φ (default 200).
+    pub max_iterations: u64,
+}
+
+impl Default for IsgpsParams {
+    fn default() -> Self {
+        Self {
+            guiding_samples: 20,
+            policy_samples: 10,
+            active_policy_samples: 20,
+            w_r: 1e-2,
+            w_r_min: 1e-6,
+            w_r_max: 1.0,
+            w_r_factor: 10.0,
+            max_iterations: 200,
+        }
+    }
+}
+
+impl IsgpsParams {
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, reason: &str| {
+            Err(CoreError::InvalidParameter { name: name.into(), reason: reason.into() })
+        };
+        for (name, count) in [
+            ("guiding_samples", self.guiding_samples),
+            ("policy_samples", self.policy_samples),
+            ("active_policy_samples", self.active_policy_samples),
+        ] {
+            if count == 0 {
+                return bad(name, "must be at least 1");
+            }
+        }
+        for (name, w) in [("w_r", self.w_r), ("w_r_min", self.w_r_min), ("w_r_max", self.w_r_max)] {
+            if !(w.is_finite() && w > 0.0) {
+                return bad(name, "must be a finite value > 0");
+            }
+        }
+        if !(self.w_r_min <= self.w_r && self.w_r <= self.w_r_max) {
+            return bad("w_r", "must lie in [w_r_min, w_r_max]");
+        }
+        if !(self.w_r_factor.is_finite() && self.w_r_factor > 1.0) {
+            return bad("w_r_factor", "must be a finite value > 1");
+        }
+        if self.max_iterations == 0 {
+            return bad("max_iterations", "must be at least 1");
         }
         Ok(())
     }

@@ -14,6 +14,7 @@ use super::rollout::{self, Rollout};
 use crate::check;
 use crate::cost::{Cost, ScaledCost};
 use crate::error::{CoreError, Result};
+use crate::likelihood_cost::LikelihoodCost;
 use crate::policy::GaussianMlpPolicy;
 use crate::policy_linearization::PolicyLinearization;
 use crate::problem::Condition;
@@ -54,18 +55,35 @@ pub enum JobWork {
 /// Algorithm 2 on q_i, then samples of the optimized q_i.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OptimizeWork {
-    /// The policy terms of the Lagrangian (Eq. 3); `None` optimizes the cost alone, with λ = 0.
-    pub constraint: Option<PolicyConstraint>,
+    /// What q_i is optimized against.
+    pub objective: Objective,
     /// The cost multiplier of this iteration (the cost schedule).
     pub cost_scale: f64,
     /// Iterations of Algorithm 2 to run.
     pub iterations: usize,
-    /// Samples x_ti to draw per time step once q_i is optimized.
+    /// Samples x_ti to draw per time step once q_i is optimized (0 only when the work draws
+    /// rollouts instead).
     pub samples: usize,
     /// Where the samples come from.
     pub sample_source: SampleSource,
     /// Parameters of Algorithm 2.
     pub traj_opt: TrajOptParams,
+    /// Rollouts drawn after the optimization, in order: a draw without a policy rolls out the
+    /// optimized q_i's controller. Empty for the methods that learn from q_i's samples.
+    pub rollouts: Vec<RolloutWork>,
+}
+
+/// What Algorithm 2 optimizes q_i against.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// The cost alone (λ = 0): maximum-entropy iLQG.
+    Cost,
+    /// CGPS's Lagrangian: the cost with the policy terms λ_t of Eq. 3.
+    Constrained(Box<PolicyConstraint>),
+    /// E_q[ℓ − log π_θ(u|x)] − H(q): maximum-entropy iLQG on the cost minus the policy's log
+    /// likelihood at weight one ([`crate::likelihood_cost`]), the E-step of variational GPS.
+    PolicyLikelihood(Box<GaussianMlpPolicy>),
 }
 
 /// The policy and the condition's duals that Algorithm 2 optimizes q_i against.
@@ -131,8 +149,11 @@ pub struct TrajectoryResult {
     /// step t (empty for rollout work). The policy targets K_t x_ti + k_t and weights A_t⁻¹
     /// follow from `q`, so they are not sent.
     pub samples: Vec<DMatrix<f64>>,
-    /// Rollouts (rollout work only).
+    /// Rollouts: those of every draw of the work, in order.
     pub rollouts: Vec<Rollout>,
+    /// How many of `rollouts` each draw of the work produced, in order (a draw can lose the
+    /// rollouts whose simulation failed); empty for work without rollouts.
+    pub rollout_draws: Vec<usize>,
     /// Σ_t ℓ_t of q_i's mean controller (noise removed), unscaled by the cost schedule.
     pub nominal_cost: f64,
     /// The report of the last Algorithm 2 iteration (`None` for rollout work).
@@ -159,7 +180,11 @@ impl TrajectoryJob {
     /// the first fit.
     pub fn policy(&self) -> Option<&GaussianMlpPolicy> {
         match &self.work {
-            JobWork::Optimize(work) => work.constraint.as_ref().map(|c| &c.policy),
+            JobWork::Optimize(work) => match &work.objective {
+                Objective::Cost => None,
+                Objective::Constrained(c) => Some(&c.policy),
+                Objective::PolicyLikelihood(policy) => Some(policy),
+            },
             JobWork::Rollouts(work) => work.policy.as_ref(),
         }
     }
@@ -174,15 +199,21 @@ impl TrajectoryJob {
         };
         match &self.work {
             JobWork::Optimize(w) => {
-                if let Some(c) = &w.constraint {
-                    check::count("work.constraint.lambda", &c.lambda, self.q.horizon())?;
-                    if let Some(t) = c.lambda.iter().position(|l| !l.is_finite() || *l < 0.0) {
-                        return bad(
-                            "work.constraint.lambda",
-                            format!("lambda[{t}] = {} is not a finite value >= 0", c.lambda[t]),
-                        );
+                match &w.objective {
+                    Objective::Cost => {}
+                    Objective::Constrained(c) => {
+                        check::count("work.constraint.lambda", &c.lambda, self.q.horizon())?;
+                        if let Some(t) = c.lambda.iter().position(|l| !l.is_finite() || *l < 0.0) {
+                            return bad(
+                                "work.constraint.lambda",
+                                format!("lambda[{t}] = {} is not a finite value >= 0", c.lambda[t]),
+                            );
+                        }
+                        self.check_policy("work.constraint.policy", &c.policy)?;
                     }
-                    self.check_policy("work.constraint.policy", &c.policy)?;
+                    Objective::PolicyLikelihood(policy) => {
+                        self.check_policy("work.likelihood", policy)?;
+                    }
                 }
                 if !(w.cost_scale.is_finite() && w.cost_scale > 0.0) {
                     return bad(
@@ -193,20 +224,31 @@ impl TrajectoryJob {
                 if w.iterations == 0 {
                     return bad("work.iterations", "must be at least 1".into());
                 }
-                if w.samples == 0 {
-                    return bad("work.samples", "must be at least 1".into());
+                if w.samples == 0 && w.rollouts.is_empty() {
+                    return bad(
+                        "work.samples",
+                        "must be at least 1 for work without rollouts".into(),
+                    );
+                }
+                for (k, draw) in w.rollouts.iter().enumerate() {
+                    self.check_draw(&format!("work.rollouts[{k}]"), draw)?;
                 }
                 super::config::prefixed("work.traj_opt", w.traj_opt.validate())
             }
-            JobWork::Rollouts(w) => {
-                if w.count == 0 {
-                    return bad("work.count", "must be at least 1".into());
-                }
-                match &w.policy {
-                    Some(p) => self.check_policy("work.policy", p),
-                    None => Ok(()),
-                }
-            }
+            JobWork::Rollouts(w) => self.check_draw("work", w),
+        }
+    }
+
+    fn check_draw(&self, what: &str, w: &RolloutWork) -> Result<()> {
+        if w.count == 0 {
+            return Err(CoreError::InvalidParameter {
+                name: format!("{what}.count"),
+                reason: "must be at least 1".into(),
+            });
+        }
+        match &w.policy {
+            Some(p) => self.check_policy(&format!("{what}.policy"), p),
+            None => Ok(()),
         }
     }
 
@@ -251,15 +293,18 @@ fn optimize(
     condition: Condition<'_>,
     start: Instant,
 ) -> Result<TrajectoryResult> {
-    let cost = ScaledCost { inner: condition.cost, scale: work.cost_scale };
-    let zeros;
-    let (policy, lambda): (Option<&dyn PolicyLinearization>, &[f64]) = match &work.constraint {
-        Some(c) => (Some(&c.policy), &c.lambda),
-        None => {
-            zeros = vec![0.0; job.q.horizon()];
-            (None, &zeros)
-        }
-    };
+    let scaled = ScaledCost { inner: condition.cost, scale: work.cost_scale };
+    let zeros = vec![0.0; job.q.horizon()];
+    let (cost, policy, lambda): (Box<dyn Cost + '_>, Option<&dyn PolicyLinearization>, &[f64]) =
+        match &work.objective {
+            Objective::Cost => (Box::new(scaled), None, &zeros),
+            Objective::Constrained(c) => (Box::new(scaled), Some(&c.policy), &c.lambda),
+            // The policy term enters the cost, at weight one and unscaled by the schedule; the
+            // optimization is then the unconstrained (λ = 0) one on that cost.
+            Objective::PolicyLikelihood(p) => {
+                (Box::new(LikelihoodCost::new(scaled, p.as_ref())?), None, &zeros)
+            }
+        };
 
     let mut rng = rng::stream(
         job.seed,
@@ -275,7 +320,7 @@ fn optimize(
         let (next, r) = trajopt::optimize_iteration(
             &q,
             condition.dynamics,
-            &cost,
+            cost.as_ref(),
             policy,
             lambda,
             &work.traj_opt,
@@ -289,15 +334,24 @@ fn optimize(
     let report = report.ok_or_else(|| CoreError::Empty { what: "work.iterations".into() })?;
 
     let sample_start = Instant::now();
-    let mut sample_rng =
-        rng::stream(job.seed, job.iteration, job.condition as u64, StreamPurpose::Rollouts);
-    let samples = sampling::sample_states(
-        &q,
-        condition.dynamics,
-        work.sample_source,
-        work.samples,
-        &mut sample_rng,
-    )?;
+    let samples = if work.samples > 0 {
+        let mut sample_rng =
+            rng::stream(job.seed, job.iteration, job.condition as u64, StreamPurpose::Rollouts);
+        sampling::sample_states(
+            &q,
+            condition.dynamics,
+            work.sample_source,
+            work.samples,
+            &mut sample_rng,
+        )?
+    } else {
+        Vec::new()
+    };
+    let (rollouts, rollout_draws) = if work.rollouts.is_empty() {
+        (Vec::new(), Vec::new())
+    } else {
+        draw_rollouts(job, &q, &work.rollouts, condition)?
+    };
     timings.sampling = sample_start.elapsed().as_secs_f64();
 
     let nominal_cost = nominal_cost(&q, condition.cost);
@@ -307,7 +361,8 @@ fn optimize(
         condition: job.condition,
         q,
         samples,
-        rollouts: Vec::new(),
+        rollouts,
+        rollout_draws,
         nominal_cost,
         report: Some(report),
         timings,
@@ -322,20 +377,8 @@ fn rollouts(
     condition: Condition<'_>,
     start: Instant,
 ) -> Result<TrajectoryResult> {
-    let mut rng =
-        rng::stream(job.seed, job.iteration, job.condition as u64, StreamPurpose::Baseline);
-    let rollouts = match &work.policy {
-        Some(policy) => {
-            rollout::policy_rollouts(policy, condition, job.q.horizon(), work.count, &mut rng)
-        }
-        None => rollout::controller_rollouts(&job.q, condition, work.count, &mut rng),
-    };
-    if rollouts.is_empty() {
-        return Err(CoreError::Dynamics {
-            t: 0,
-            message: "every rollout of the job failed".into(),
-        });
-    }
+    let (rollouts, rollout_draws) =
+        draw_rollouts(job, &job.q, std::slice::from_ref(work), condition)?;
     let total = start.elapsed().as_secs_f64();
     Ok(TrajectoryResult {
         iteration: job.iteration,
@@ -343,10 +386,43 @@ fn rollouts(
         q: job.q.clone(),
         samples: Vec::new(),
         rollouts,
+        rollout_draws,
         nominal_cost: nominal_cost(&job.q, condition.cost),
         report: None,
         timings: JobTimings { sampling: total, total, ..JobTimings::default() },
     })
+}
+
+/// The rollouts of every draw in order, from one stream, with the count each kept: a draw
+/// of a policy rolls it out, a draw without one rolls out `q`'s controller. A draw whose every
+/// rollout failed fails the job.
+fn draw_rollouts(
+    job: &TrajectoryJob,
+    q: &TrajectoryDistribution,
+    draws: &[RolloutWork],
+    condition: Condition<'_>,
+) -> Result<(Vec<Rollout>, Vec<usize>)> {
+    let mut rng =
+        rng::stream(job.seed, job.iteration, job.condition as u64, StreamPurpose::Baseline);
+    let mut all = Vec::new();
+    let mut counts = Vec::with_capacity(draws.len());
+    for draw in draws {
+        let rollouts = match &draw.policy {
+            Some(policy) => {
+                rollout::policy_rollouts(policy, condition, q.horizon(), draw.count, &mut rng)
+            }
+            None => rollout::controller_rollouts(q, condition, draw.count, &mut rng),
+        };
+        if rollouts.is_empty() {
+            return Err(CoreError::Dynamics {
+                t: 0,
+                message: "every rollout of the job failed".into(),
+            });
+        }
+        counts.push(rollouts.len());
+        all.extend(rollouts);
+    }
+    Ok((all, counts))
 }
 
 /// Σ_t ℓ_t(x̂_t, û_t): the cost of q's nominal trajectory, which is the rollout of its mean

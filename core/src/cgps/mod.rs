@@ -24,7 +24,7 @@ pub use algorithm::Algorithm;
 pub use config::{BaselineParams, CgpsConfig};
 pub use driver::{run_in_process, run_iteration};
 pub use job::{
-    JobTimings, JobWork, OptimizeWork, PolicyConstraint, RolloutWork, TrajectoryJob,
+    JobTimings, JobWork, Objective, OptimizeWork, PolicyConstraint, RolloutWork, TrajectoryJob,
     TrajectoryResult, ValidJob, nominal_cost, run_job,
 };
 pub use record::{Evaluation, IterationRecord, IterationTimings};

@@ -52,8 +52,27 @@ pub struct IterationRecord {
     pub lambda: LambdaStats,
     /// The cost multiplier used in this iteration.
     pub cost_scale: f64,
-    /// The policy fit's final loss.
+    /// The policy fit's final loss (for ISGPS, Φ at the new policy).
     pub fit_loss: f64,
+    /// The effective sample size (Σ_j w_j)² / Σ_j w_j² of the importance weights at the new
+    /// policy, per condition and time step (ISGPS, whose known failure is weight degeneracy);
+    /// empty for the methods without importance weights.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub effective_sample_size: Vec<Vec<f64>>,
     /// Where the time went.
     pub timings: IterationTimings,
+}
+
+impl IterationRecord {
+    /// The smallest and the mean effective sample size over every condition and time step,
+    /// for the methods with importance weights.
+    pub fn effective_sample_size_summary(&self) -> Option<(f64, f64)> {
+        let all = self.effective_sample_size.iter().flatten();
+        let count = all.clone().count();
+        if count == 0 {
+            return None;
+        }
+        let min = all.clone().copied().fold(f64::INFINITY, f64::min);
+        Some((min, all.sum::<f64>() / count as f64))
+    }
 }

@@ -65,8 +65,29 @@ pub struct Rollout {
     pub states: Vec<DVector<f64>>,
     /// u_0..u_{T−1}, noise included.
     pub actions: Vec<DVector<f64>>,
+    /// ℓ_t(x_t, u_t) of every step, t = 0..T−1 (unscaled).
+    pub costs: Vec<f64>,
     /// Σ_t ℓ_t(x_t, u_t).
     pub cost: f64,
+}
+
+impl Rollout {
+    /// The rollout of `states` and `actions` with their costs, if its total is finite.
+    fn costed(
+        cost: &dyn crate::cost::Cost,
+        states: Vec<DVector<f64>>,
+        actions: Vec<DVector<f64>>,
+    ) -> Option<Self> {
+        let costs: Vec<f64> = states
+            .iter()
+            .zip(&actions)
+            .enumerate()
+            .map(|(t, (x, u))| cost.value(t, x, u))
+            .collect();
+        // Summed in time order, as `trajectory_cost` does.
+        let total: f64 = costs.iter().sum();
+        total.is_finite().then_some(Self { states, actions, costs, cost: total })
+    }
 }
 
 /// `count` rollouts of the stochastic policy u = μπ(x) + N(0, Σπ) on the real dynamics,
@@ -89,8 +110,7 @@ pub fn policy_rollouts(
             };
             let (states, actions) =
                 sampling::rollout(condition.dynamics, &x0, horizon, &mut controller).ok()?;
-            let cost = trajectory_cost(condition.cost, &states, &actions);
-            cost.is_finite().then_some(Rollout { states, actions, cost })
+            Rollout::costed(condition.cost, states, actions)
         })
         .collect()
 }
@@ -115,8 +135,7 @@ pub fn controller_rollouts(
             };
             let (states, actions) =
                 sampling::rollout(condition.dynamics, &x0, q.horizon(), &mut controller).ok()?;
-            let cost = trajectory_cost(condition.cost, &states, &actions);
-            cost.is_finite().then_some(Rollout { states, actions, cost })
+            Rollout::costed(condition.cost, states, actions)
         })
         .collect()
 }

@@ -15,7 +15,7 @@ use super::record::{Evaluation, IterationRecord, IterationTimings};
 use super::rollout::policy_cost;
 use crate::duals::{Duals, LambdaStats};
 use crate::error::{CoreError, Result};
-use crate::fit::{self, FitReport};
+use crate::fit::FitReport;
 use crate::kl;
 use crate::policy::GaussianMlpPolicy;
 use crate::problem::{Problem, Split};
@@ -38,12 +38,12 @@ enum Phase {
 struct Pending {
     phase: Phase,
     started: Instant,
-    /// Whether each condition's job optimized q_i (its result carries samples) rather than
-    /// drew rollouts.
-    optimized: Vec<bool>,
+    /// What each condition's result must carry.
+    payloads: Vec<Payload>,
     results: Vec<TrajectoryResult>,
     timings: IterationTimings,
     fit_loss: f64,
+    effective_sample_size: Vec<Vec<f64>>,
     kl: Vec<f64>,
     lambda: LambdaStats,
 }
@@ -53,10 +53,11 @@ impl Pending {
         Self {
             phase: Phase::AwaitingResults,
             started: Instant::now(),
-            optimized: Vec::new(),
+            payloads: Vec::new(),
             results: Vec::new(),
             timings: IterationTimings::default(),
             fit_loss: 0.0,
+            effective_sample_size: Vec::new(),
             kl: Vec::new(),
             lambda: LambdaStats { min: 0.0, mean: 0.0, max: 0.0 },
         }
@@ -133,7 +134,7 @@ impl Cgps {
         policy: GaussianMlpPolicy,
     ) -> Result<Self> {
         let duals = Duals::new(q.len(), horizon, &config.duals)?;
-        let method = MethodState::new(config.algorithm);
+        let method = MethodState::new(&config);
         let run = RunState {
             config,
             state_dim,
@@ -223,7 +224,7 @@ impl Cgps {
             })
             .collect();
         let mut pending = Pending::new();
-        pending.optimized = jobs.iter().map(|j| matches!(j.work, JobWork::Optimize(_))).collect();
+        pending.payloads = jobs.iter().map(|j| Payload::of(&j.work)).collect();
         self.pending = Some(pending);
         Ok(jobs)
     }
@@ -231,7 +232,7 @@ impl Cgps {
     /// Takes the results of this iteration's jobs, exactly one per condition, in any order.
     pub fn apply_results(&mut self, mut results: Vec<TrajectoryResult>) -> Result<()> {
         let pending = self.take_pending(Phase::AwaitingResults, "apply_results", "jobs()")?;
-        let optimized = pending.optimized.clone();
+        let payloads = pending.payloads.clone();
         self.pending = Some(pending);
         results.sort_by_key(|r| r.condition);
         let conditions: Vec<usize> = results.iter().map(|r| r.condition).collect();
@@ -271,7 +272,7 @@ impl Cgps {
                     ),
                 });
             }
-            self.check_payload(r, optimized[r.condition])?;
+            self.check_payload(r, payloads[r.condition])?;
         }
         let mut pending = self.take_pending(Phase::AwaitingResults, "apply_results", "jobs()")?;
         for r in &results {
@@ -296,24 +297,26 @@ impl Cgps {
         let start = Instant::now();
         let mut pending =
             self.take_pending(Phase::ResultsApplied, "update_policy", "apply_results()")?;
-        let data = self.method.get_mut().training_set(&self.run, &pending.results)?;
-        let report = fit::fit_policy(&mut self.run.policy, &data, &self.run.config.fit)?;
-        if let Some(sigma) = self.method.get().sigma(&self.run.policy, &data) {
-            self.run.policy.set_sigma_diag(sigma)?;
-        }
+        // The method updates a copy, so that a failed update leaves the policy as it was.
+        let mut policy = self.run.policy.clone();
+        let update =
+            self.method.get_mut().update_policy(&self.run, &pending.results, &mut policy)?;
+        self.run.policy = policy;
         self.run.policy_fitted = true;
+        let report = update.report;
         pending.fit_loss = report.loss_after;
+        pending.effective_sample_size = update.effective_sample_size;
         pending.timings.fit = start.elapsed().as_secs_f64();
         pending.phase = Phase::PolicyUpdated;
         self.pending = Some(pending);
         Ok(report)
     }
 
-    /// Checks a result's samples (of a job that optimized q_i) or rollouts: shapes and
+    /// Checks a result's samples and rollouts against what its job asked for: shapes and
     /// finiteness.
-    fn check_payload(&self, r: &TrajectoryResult, optimized: bool) -> Result<()> {
+    fn check_payload(&self, r: &TrajectoryResult, payload: Payload) -> Result<()> {
         let c = r.condition;
-        if optimized {
+        if payload.samples {
             crate::check::count(&format!("results[{c}].samples"), &r.samples, self.run.horizon)?;
             for (t, xs) in r.samples.iter().enumerate() {
                 if xs.ncols() == 0 {
@@ -331,35 +334,37 @@ impl Cgps {
                     crate::check::finite(|| format!("results[{c}].samples[{t}][{j}]"), x)?;
                 }
             }
+        }
+        if payload.draws == 0 {
             return Ok(());
         }
         if r.rollouts.is_empty() {
             return Err(CoreError::Empty { what: format!("results[{c}].rollouts") });
         }
+        crate::check::count(
+            &format!("results[{c}].rollout_draws"),
+            &r.rollout_draws,
+            payload.draws,
+        )?;
+        let drawn: usize = r.rollout_draws.iter().sum();
+        if drawn != r.rollouts.len() || r.rollout_draws.contains(&0) {
+            return Err(CoreError::DimensionMismatch {
+                what: format!("results[{c}].rollout_draws"),
+                expected: format!("non-zero counts summing to {} rollouts", r.rollouts.len()),
+                got: format!("{:?}", r.rollout_draws),
+            });
+        }
         for (k, ro) in r.rollouts.iter().enumerate() {
-            crate::check::count(
-                &format!("results[{c}].rollouts[{k}].states"),
-                &ro.states,
-                self.run.horizon,
-            )?;
-            crate::check::count(
-                &format!("results[{c}].rollouts[{k}].actions"),
-                &ro.actions,
-                self.run.horizon,
-            )?;
+            let at = |what: &str| format!("results[{c}].rollouts[{k}].{what}");
+            crate::check::count(&at("states"), &ro.states, self.run.horizon)?;
+            crate::check::count(&at("actions"), &ro.actions, self.run.horizon)?;
+            crate::check::count(&at("costs"), &ro.costs, self.run.horizon)?;
             for (t, (x, u)) in ro.states.iter().zip(&ro.actions).enumerate() {
-                crate::check::vector(
-                    || format!("results[{c}].rollouts[{k}].states[{t}]"),
-                    x,
-                    self.run.state_dim,
-                )?;
-                crate::check::vector(
-                    || format!("results[{c}].rollouts[{k}].actions[{t}]"),
-                    u,
-                    self.run.action_dim,
-                )?;
+                crate::check::vector(|| format!("{}[{t}]", at("states")), x, self.run.state_dim)?;
+                crate::check::vector(|| format!("{}[{t}]", at("actions")), u, self.run.action_dim)?;
             }
-            crate::check::finite(|| format!("results[{c}].rollouts[{k}].cost"), &[ro.cost])?;
+            crate::check::finite(|| at("costs"), &ro.costs)?;
+            crate::check::finite(|| at("cost"), &[ro.cost])?;
         }
         Ok(())
     }
@@ -428,6 +433,7 @@ impl Cgps {
             lambda: pending.lambda,
             cost_scale,
             fit_loss: pending.fit_loss,
+            effective_sample_size: std::mem::take(&mut pending.effective_sample_size),
             timings,
         };
         self.run.iteration += 1;
@@ -463,10 +469,28 @@ impl Cgps {
     }
 }
 
+/// What a job's result must carry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Payload {
+    /// Samples x_ti of q_i(x_t), one matrix per time step.
+    samples: bool,
+    /// The number of rollout draws.
+    draws: usize,
+}
+
+impl Payload {
+    fn of(work: &JobWork) -> Self {
+        match work {
+            JobWork::Optimize(w) => Self { samples: w.samples > 0, draws: w.rollouts.len() },
+            JobWork::Rollouts(_) => Self { samples: false, draws: 1 },
+        }
+    }
+}
+
 /// The states of a result grouped by time step, n × N each with one sample per column: its
 /// samples, or its rollouts' states.
 fn states_per_step(r: &TrajectoryResult) -> std::borrow::Cow<'_, [DMatrix<f64>]> {
-    if r.rollouts.is_empty() {
+    if !r.samples.is_empty() || r.rollouts.is_empty() {
         return std::borrow::Cow::Borrowed(&r.samples);
     }
     let (n, horizon) = (r.q.state_dim(), r.q.horizon());

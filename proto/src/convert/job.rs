@@ -6,8 +6,8 @@
 //! JSON envelope, `OptimizeWork.params_json` (docs/service.md, "The wire boundary").
 
 use cgps_core::cgps::{
-    JobTimings, JobWork, OptimizeWork, PolicyConstraint, Rollout, RolloutWork, TrajectoryJob,
-    TrajectoryResult, ValidJob,
+    JobTimings, JobWork, Objective, OptimizeWork, PolicyConstraint, Rollout, RolloutWork,
+    TrajectoryJob, TrajectoryResult, ValidJob,
 };
 use cgps_core::sampling::SampleSource;
 use cgps_core::trajopt::{LagrangianParts, TrajOptParams, TrajOptReport, TrajOptTimings};
@@ -79,21 +79,28 @@ impl TryFrom<&TrajectoryJob> for pb::TrajectoryJob {
                 };
                 let params_json = serde_json::to_string(&params)
                     .map_err(|e| FieldError::new("optimize.params_json", e.to_string()))?;
+                let objective = match &w.objective {
+                    Objective::Cost => None,
+                    Objective::Constrained(c) => {
+                        Some(pb::optimize_work::Objective::Constraint(pb::PolicyConstraint {
+                            policy: Some((&c.policy).into()),
+                            lambda: c.lambda.clone(),
+                        }))
+                    }
+                    Objective::PolicyLikelihood(policy) => {
+                        Some(pb::optimize_work::Objective::Likelihood(policy.as_ref().into()))
+                    }
+                };
                 pb::trajectory_job::Work::Optimize(pb::OptimizeWork {
-                    constraint: w.constraint.as_ref().map(|c| pb::PolicyConstraint {
-                        policy: Some((&c.policy).into()),
-                        lambda: c.lambda.clone(),
-                    }),
+                    objective,
                     cost_scale: w.cost_scale,
                     iterations: wire(w.iterations),
                     samples: wire(w.samples),
                     params_json,
+                    rollouts: w.rollouts.iter().map(Into::into).collect(),
                 })
             }
-            JobWork::Rollouts(w) => pb::trajectory_job::Work::Rollouts(pb::RolloutWork {
-                policy: w.policy.as_ref().map(Into::into),
-                count: wire(w.count),
-            }),
+            JobWork::Rollouts(w) => pb::trajectory_job::Work::Rollouts(w.into()),
         };
         Ok(Self {
             iteration: j.iteration,
@@ -108,24 +115,42 @@ impl TryFrom<&TrajectoryJob> for pb::TrajectoryJob {
 impl TryFrom<pb::OptimizeWork> for OptimizeWork {
     type Error = FieldError;
     fn try_from(p: pb::OptimizeWork) -> Result<Self, FieldError> {
-        let constraint = match p.constraint {
-            Some(c) => Some(PolicyConstraint {
-                policy: required("constraint.policy", c.policy)?
-                    .try_into()
-                    .map_err(|e: FieldError| e.within("constraint.policy"))?,
-                lambda: c.lambda,
-            }),
-            None => None,
+        let objective = match p.objective {
+            Some(pb::optimize_work::Objective::Constraint(c)) => {
+                Objective::Constrained(Box::new(PolicyConstraint {
+                    policy: required("constraint.policy", c.policy)?
+                        .try_into()
+                        .map_err(|e: FieldError| e.within("constraint.policy"))?,
+                    lambda: c.lambda,
+                }))
+            }
+            Some(pb::optimize_work::Objective::Likelihood(policy)) => Objective::PolicyLikelihood(
+                Box::new(policy.try_into().map_err(|e: FieldError| e.within("likelihood"))?),
+            ),
+            None => Objective::Cost,
         };
         let params = decode_params("params_json", &p.params_json)?;
+        let rollouts = p
+            .rollouts
+            .into_iter()
+            .enumerate()
+            .map(|(k, r)| RolloutWork::try_from(r).map_err(|e| e.within(&format!("rollouts[{k}]"))))
+            .collect::<Result<_, _>>()?;
         Ok(OptimizeWork {
-            constraint,
+            objective,
+            rollouts,
             cost_scale: p.cost_scale,
             iterations: dim("iterations", p.iterations, MAX_JOB_ITERATIONS)?,
             samples: dim("samples", p.samples, MAX_DIM)?,
             sample_source: params.sample_source,
             traj_opt: params.traj_opt,
         })
+    }
+}
+
+impl From<&RolloutWork> for pb::RolloutWork {
+    fn from(w: &RolloutWork) -> Self {
+        Self { policy: w.policy.as_ref().map(Into::into), count: wire(w.count) }
     }
 }
 
@@ -189,6 +214,7 @@ fn result_with(r: &TrajectoryResult, samples: pb::StateSamples) -> pb::Trajector
         report: r.report.as_ref().map(Into::into),
         timings: Some(r.timings.into()),
         rollouts: r.rollouts.iter().map(Into::into).collect(),
+        rollout_draws: r.rollout_draws.iter().map(|&c| wire(c)).collect(),
     }
 }
 
@@ -229,6 +255,7 @@ impl TryFrom<pb::TrajectoryResult> for TrajectoryResult {
                 .enumerate()
                 .map(|(i, r)| Rollout::try_from(r).map_err(|e| e.within(&format!("rollouts[{i}]"))))
                 .collect::<Result<_, _>>()?,
+            rollout_draws: p.rollout_draws.into_iter().map(|c| c as usize).collect(),
         })
     }
 }
@@ -242,6 +269,7 @@ impl From<&Rollout> for pb::Rollout {
             states: pack_vectors(&r.states),
             actions: pack_vectors(&r.actions),
             cost: r.cost,
+            costs: r.costs.clone(),
         }
     }
 }
@@ -255,9 +283,19 @@ impl TryFrom<pb::Rollout> for Rollout {
         if !p.cost.is_finite() {
             return Err(FieldError::new("cost", "is not finite"));
         }
+        if p.costs.len() != t {
+            return Err(FieldError::new(
+                "costs",
+                format!("{} entries for a horizon of {t}", p.costs.len()),
+            ));
+        }
+        if let Some(k) = p.costs.iter().position(|c| !c.is_finite()) {
+            return Err(FieldError::new(format!("costs[{k}]"), "is not finite"));
+        }
         Ok(Rollout {
             states: unpack_vectors("states", &p.states, t, n)?,
             actions: unpack_vectors("actions", &p.actions, t, m)?,
+            costs: p.costs,
             cost: p.cost,
         })
     }
@@ -358,15 +396,16 @@ mod tests {
             seed: 11,
             q: q(t, n, m),
             work: JobWork::Optimize(OptimizeWork {
-                constraint: Some(PolicyConstraint {
+                objective: Objective::Constrained(Box::new(PolicyConstraint {
                     policy: policy(n, m),
                     lambda: vec![0.5, 1.0, 2.0, 1e-3],
-                }),
+                })),
                 cost_scale: 20.0,
                 iterations: 2,
                 samples: 5,
                 sample_source: SampleSource::Marginals,
                 traj_opt: TrajOptParams { damping_factor: 3.0, ..TrajOptParams::default() },
+                rollouts: Vec::new(),
             }),
         }
     }
@@ -407,6 +446,43 @@ mod tests {
         };
         let back = ValidJob::try_from(wire(&own_controller)).expect("decodes").into_inner();
         assert_eq!(back, own_controller);
+        // The E-step of variational GPS, and an adapted guiding distribution that draws
+        // rollouts of its own controller and of the policy instead of samples.
+        let JobWork::Optimize(base) = optimize_job().work else { unreachable!() };
+        for (objective, samples, rollouts) in [
+            (Objective::PolicyLikelihood(Box::new(policy(3, 2))), 5, Vec::new()),
+            (
+                Objective::PolicyLikelihood(Box::new(policy(3, 2))),
+                0,
+                vec![
+                    RolloutWork { policy: None, count: 4 },
+                    RolloutWork { policy: Some(policy(3, 2)), count: 2 },
+                ],
+            ),
+            (Objective::Cost, 3, Vec::new()),
+        ] {
+            let job = TrajectoryJob {
+                work: JobWork::Optimize(OptimizeWork {
+                    objective,
+                    samples,
+                    rollouts,
+                    ..base.clone()
+                }),
+                ..optimize_job()
+            };
+            let back = ValidJob::try_from(wire(&job)).expect("decodes").into_inner();
+            assert_eq!(back, job);
+        }
+    }
+
+    #[test]
+    fn work_without_samples_must_draw_rollouts() {
+        let JobWork::Optimize(base) = optimize_job().work else { unreachable!() };
+        let job = TrajectoryJob {
+            work: JobWork::Optimize(OptimizeWork { samples: 0, ..base }),
+            ..optimize_job()
+        };
+        assert_eq!(field_of(wire(&job)), "work.samples");
     }
 
     #[test]
@@ -443,7 +519,8 @@ mod tests {
         assert_eq!(field_of(w), "work");
         let mut w = wire(&optimize_job());
         if let Some(pb::trajectory_job::Work::Optimize(o)) = w.work.as_mut()
-            && let Some(p) = o.constraint.as_mut().and_then(|c| c.policy.as_mut())
+            && let Some(pb::optimize_work::Objective::Constraint(c)) = o.objective.as_mut()
+            && let Some(p) = c.policy.as_mut()
         {
             p.sigma[1] = -1.0;
         }
@@ -451,7 +528,7 @@ mod tests {
         // Decoded, then checked by core: λ needs one entry per time step.
         let mut w = wire(&optimize_job());
         if let Some(pb::trajectory_job::Work::Optimize(o)) = w.work.as_mut()
-            && let Some(c) = o.constraint.as_mut()
+            && let Some(pb::optimize_work::Objective::Constraint(c)) = o.objective.as_mut()
         {
             c.lambda.pop();
         }

@@ -39,6 +39,11 @@ impl From<&IterationRecord> for pb::IterationRecord {
             cost_scale: r.cost_scale,
             fit_loss: r.fit_loss,
             timings: Some((&r.timings).into()),
+            effective_sample_size: r
+                .effective_sample_size
+                .iter()
+                .map(|e| pb::EffectiveSampleSize { per_step: e.clone() })
+                .collect(),
         }
     }
 }
@@ -78,6 +83,11 @@ impl From<pb::IterationRecord> for IterationRecord {
             cost_scale: r.cost_scale,
             fit_loss: r.fit_loss,
             timings: r.timings.unwrap_or_default().into(),
+            effective_sample_size: r
+                .effective_sample_size
+                .into_iter()
+                .map(|e| e.per_step)
+                .collect(),
         }
     }
 }

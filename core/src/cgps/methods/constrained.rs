@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Method;
 use super::trajectory_set::{self, Weights};
-use crate::cgps::job::{JobWork, PolicyConstraint, TrajectoryResult};
+use crate::cgps::job::{JobWork, Objective, PolicyConstraint, TrajectoryResult};
 use crate::cgps::state::RunState;
 use crate::error::Result;
 use crate::fit::FitData;
@@ -19,11 +19,14 @@ impl Method for ConstrainedGps {
     /// Algorithm 2 against the policy once one has been fitted; before the first fit, against
     /// the cost alone.
     fn work(&self, run: &RunState, i: usize) -> JobWork {
-        let constraint = run.fitted_policy().map(|policy| PolicyConstraint {
-            policy: policy.clone(),
-            lambda: run.duals.lambda(i).to_vec(),
-        });
-        trajectory_set::optimize_work(run, constraint)
+        let objective = match run.fitted_policy() {
+            Some(policy) => Objective::Constrained(Box::new(PolicyConstraint {
+                policy: policy.clone(),
+                lambda: run.duals.lambda(i).to_vec(),
+            })),
+            None => Objective::Cost,
+        };
+        trajectory_set::optimize_work(run, objective)
     }
 
     fn prepare(&self, run: &RunState, results: &mut [TrajectoryResult]) -> Result<()> {

@@ -6,6 +6,9 @@
 //! | [`no_constraint`] | its ablation with λ held at 0 |
 //! | [`cost_weighted_regression`] | the cost-weighted regression baseline (Section 4.1) |
 //! | [`dagger`] | the DAGGER baseline (Section 4.1) |
+//! | [`isgps`] | importance-sampled GPS and its adapted variant (Levine & Koltun 2013) |
+//! | `isgps_objective` | ISGPS's importance-sampled objective Φ(θ), its gradient and minimization |
+//! | [`variational`] | variational GPS (Levine & Koltun 2013) |
 //! | [`trajectory_set`] | the training set from q_i's samples, shared by the first two |
 //! | [`tube`] | q's tube, an option of the first two |
 //!
@@ -19,20 +22,23 @@
 pub mod constrained;
 pub mod cost_weighted_regression;
 pub mod dagger;
+pub mod isgps;
+pub(crate) mod isgps_objective;
 pub mod no_constraint;
 pub mod trajectory_set;
 pub mod tube;
+pub mod variational;
 
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
 pub use tube::TubeParams;
 
-use super::Algorithm;
 use super::job::{JobWork, TrajectoryResult};
 use super::state::RunState;
+use super::{Algorithm, CgpsConfig};
 use crate::error::Result;
-use crate::fit::FitData;
+use crate::fit::{self, FitData, FitReport};
 use crate::policy::GaussianMlpPolicy;
 
 /// One policy-search method: what it asks of the workers and how it learns from their results.
@@ -60,6 +66,34 @@ pub(crate) trait Method {
     fn raises_duals(&self) -> bool {
         false
     }
+
+    /// Updates the policy from the iteration's (prepared) results. By default this is the
+    /// weighted supervised fit of Section 3.2 on [`Self::training_set`], with Σπ from
+    /// [`Self::sigma`] when the method sets it; a method that optimizes another objective
+    /// (ISGPS's importance-sampled one) replaces it.
+    fn update_policy(
+        &mut self,
+        run: &RunState,
+        results: &[TrajectoryResult],
+        policy: &mut GaussianMlpPolicy,
+    ) -> Result<PolicyUpdate> {
+        let data = self.training_set(run, results)?;
+        let report = fit::fit_policy(policy, &data, &run.config.fit)?;
+        if let Some(sigma) = self.sigma(policy, &data) {
+            policy.set_sigma_diag(sigma)?;
+        }
+        Ok(PolicyUpdate { report, effective_sample_size: Vec::new() })
+    }
+}
+
+/// What a policy update did.
+#[derive(Debug, Clone)]
+pub(crate) struct PolicyUpdate {
+    /// The optimization's report (for ISGPS, of the minimization of Φ).
+    pub(crate) report: FitReport,
+    /// The effective sample size of the importance weights per condition and time step at the
+    /// new policy; empty for the methods without importance weights.
+    pub(crate) effective_sample_size: Vec<Vec<f64>>,
 }
 
 /// The method of a run with its own state, as checkpointed with the run.
@@ -70,18 +104,23 @@ pub(crate) enum MethodState {
     NoConstraint(no_constraint::NoConstraint),
     CostWeightedRegression(cost_weighted_regression::CostWeightedRegression),
     Dagger(dagger::Dagger),
+    Isgps(isgps::Isgps),
+    Vgps(variational::VariationalGps),
 }
 
 impl MethodState {
-    /// A fresh method for `algorithm`.
-    pub fn new(algorithm: Algorithm) -> Self {
-        match algorithm {
+    /// A fresh method for the run's algorithm.
+    pub fn new(config: &CgpsConfig) -> Self {
+        match config.algorithm {
             Algorithm::Cgps => Self::Cgps(constrained::ConstrainedGps),
             Algorithm::NoConstraint => Self::NoConstraint(no_constraint::NoConstraint),
             Algorithm::CostWeightedRegression => {
                 Self::CostWeightedRegression(cost_weighted_regression::CostWeightedRegression)
             }
             Algorithm::Dagger => Self::Dagger(dagger::Dagger::default()),
+            Algorithm::Isgps => Self::Isgps(isgps::Isgps::new(false, config)),
+            Algorithm::IsgpsAdapted => Self::Isgps(isgps::Isgps::new(true, config)),
+            Algorithm::Vgps => Self::Vgps(variational::VariationalGps::default()),
         }
     }
 
@@ -92,6 +131,8 @@ impl MethodState {
             Self::NoConstraint(m) => m,
             Self::CostWeightedRegression(m) => m,
             Self::Dagger(m) => m,
+            Self::Isgps(m) => m,
+            Self::Vgps(m) => m,
         }
     }
 
@@ -102,6 +143,8 @@ impl MethodState {
             Self::NoConstraint(m) => m,
             Self::CostWeightedRegression(m) => m,
             Self::Dagger(m) => m,
+            Self::Isgps(m) => m,
+            Self::Vgps(m) => m,
         }
     }
 }

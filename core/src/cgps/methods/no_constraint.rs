@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Method;
 use super::trajectory_set::{self, Weights};
-use crate::cgps::job::{JobWork, TrajectoryResult};
+use crate::cgps::job::{JobWork, Objective, TrajectoryResult};
 use crate::cgps::state::RunState;
 use crate::error::Result;
 use crate::fit::FitData;
@@ -17,7 +17,7 @@ pub struct NoConstraint;
 
 impl Method for NoConstraint {
     fn work(&self, run: &RunState, _i: usize) -> JobWork {
-        trajectory_set::optimize_work(run, None)
+        trajectory_set::optimize_work(run, Objective::Cost)
     }
 
     fn prepare(&self, run: &RunState, results: &mut [TrajectoryResult]) -> Result<()> {

@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::tube;
-use crate::cgps::job::{JobWork, OptimizeWork, PolicyConstraint, TrajectoryResult};
+use crate::cgps::job::{JobWork, Objective, OptimizeWork, TrajectoryResult};
 use crate::cgps::state::RunState;
 use crate::error::{CoreError, Result};
 use crate::fit::{FitData, FitGroup};
@@ -19,16 +19,17 @@ pub(crate) enum Weights {
     Uniform,
 }
 
-/// Algorithm 2 for this iteration, with the run's parameters, against `constraint`.
-pub(crate) fn optimize_work(run: &RunState, constraint: Option<PolicyConstraint>) -> JobWork {
+/// Algorithm 2 for this iteration, with the run's parameters, against `objective`.
+pub(crate) fn optimize_work(run: &RunState, objective: Objective) -> JobWork {
     let config = &run.config;
     JobWork::Optimize(OptimizeWork {
-        constraint,
+        objective,
         cost_scale: run.cost_scale(),
         iterations: config.inner_iterations,
         samples: config.samples_per_condition,
         sample_source: config.sample_source,
         traj_opt: config.traj_opt.clone(),
+        rollouts: Vec::new(),
     })
 }
 
