@@ -113,7 +113,33 @@ impl WorkerPool {
         self.changed.subscribe()
     }
 
-    /// Adds (or replaces) a worker. Fails on an unusable URL.
+    /// Checks that `url` answers as a worker before it is sent jobs: its health service, over
+    /// the connection the jobs would use (TLS, token), reports `cgps.v1.Worker` SERVING within
+    /// `timeout`. Without a token anyone can register; this keeps an address that is not a
+    /// worker (a typo, the coordinator's own, a hostile one) out of the pool.
+    pub async fn probe(&self, url: &str, timeout: Duration) -> Result<(), String> {
+        use tonic_health::pb::health_check_response::ServingStatus;
+        use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+        let channel = client::lazy_channel(url, &self.options)?;
+        let request = HealthCheckRequest { service: "cgps.v1.Worker".into() };
+        let mut health = HealthClient::new(channel);
+        match tokio::time::timeout(timeout, health.check(request)).await {
+            Err(_) => Err(format!("{url} did not answer a health check within {timeout:?}")),
+            Ok(Err(status)) => Err(format!(
+                "{url} does not serve cgps.v1.Worker: {:?} {}",
+                status.code(),
+                status.message()
+            )),
+            Ok(Ok(r)) if r.get_ref().status == ServingStatus::Serving as i32 => Ok(()),
+            Ok(Ok(r)) => Err(format!(
+                "{url} reports cgps.v1.Worker {:?}",
+                ServingStatus::try_from(r.get_ref().status).unwrap_or(ServingStatus::Unknown)
+            )),
+        }
+    }
+
+    /// Adds (or replaces) a worker with `max_jobs` slots, reachable at `url`. Fails on an
+    /// unusable URL.
     pub fn register(&self, worker_id: &str, url: &str, max_jobs: usize) -> Result<(), String> {
         let client = client::worker(client::lazy_channel(url, &self.options)?);
         let generation = {

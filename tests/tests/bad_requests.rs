@@ -126,7 +126,7 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
     // A worker of another protocol version is refused, and the coordinator says so.
     let options = cgps_proto::client::ClientOptions { tls: None, token: Some(TOKEN.into()) };
     let channel = cgps_proto::client::lazy_channel(&coordinator.url, &options).expect("channel");
-    let refusal = cgps_proto::client::registry(channel)
+    let refusal = cgps_proto::client::registry(channel.clone())
         .register(pb::RegisterRequest {
             worker_id: "from-the-future".into(),
             advertise_url: "http://127.0.0.1:9".into(),
@@ -139,6 +139,21 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
     let said =
         coordinator.proc.wait_log("refused a worker's registration", Duration::from_secs(20));
     assert!(said.contains("from-the-future") && said.contains("127.0.0.1:"), "{said}");
+    // An address that does not answer as a worker (here the coordinator's own) is refused
+    // at registration, so no job is ever sent there.
+    let rogue = cgps_proto::client::registry(channel)
+        .register(pb::RegisterRequest {
+            worker_id: "rogue-self".into(),
+            advertise_url: coordinator.url.clone(),
+            max_jobs: 4,
+            protocol_version: cgps_proto::PROTOCOL_VERSION,
+        })
+        .await
+        .expect_err("not a worker");
+    assert_eq!(rogue.code(), Code::Unavailable, "{rogue:?}");
+    assert!(rogue.message().contains("does not serve cgps.v1.Worker"), "{rogue:?}");
+    let said = coordinator.proc.wait_log("rogue-self", Duration::from_secs(20));
+    assert!(said.contains("refused a worker's registration"), "{said}");
     let mut c = clients::coordinator(&coordinator.url, Some(TOKEN));
 
     let good = config("swimmer-slow.toml");

@@ -1,8 +1,8 @@
 //! TLS on the worker's own port: a worker serving with a certificate signed by a test CA
 //! (`--tls-cert/--tls-key`, advertising an `https://` URL) gets its jobs from a coordinator
 //! that trusts the CA (`--worker-tls-ca`), so a run completes over TLS; a plaintext call to
-//! the worker's port is refused, and a coordinator that does not trust the CA cannot use the
-//! worker (its run fails after its attempts, with no iteration done).
+//! the worker's port is refused, and a coordinator that does not trust the CA refuses the
+//! worker's registration (its check of the worker fails the handshake) before sending a job.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -129,22 +129,16 @@ async fn a_coordinator_that_does_not_trust_the_workers_ca_cannot_use_it() {
         &["--worker-tls-ca", &other_arg],
         &[],
     );
-    let (_worker, _) = tls_worker(dir.path(), &coordinator.url, &cert, &key);
-    wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
-    let mut c = cgps_tests::clients::coordinator(&coordinator.url, None);
-    submit(&mut c, "untrusted", &config("swimmer-tiny.toml")).await;
-    // Every attempt fails the TLS handshake: the worker is dropped, registers again, the job is
-    // retried, and after its last attempt the run fails without completing an iteration.
-    let deadline = std::time::Instant::now() + Duration::from_secs(90);
-    let run = loop {
-        let run = get_run(&mut c, "untrusted").await;
-        if run.state() == pb::RunState::Failed {
-            break run;
-        }
-        assert!(std::time::Instant::now() < deadline, "the run never failed: {run:?}");
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    };
-    assert_eq!(run.completed_iterations, 0, "{run:?}");
-    assert!(run.error.contains("attempts"), "the error names the attempts: {}", run.error);
-    assert!(dispatched(&coordinator.metrics) >= 2.0, "the job was dispatched and retried");
+    let (worker, _) = tls_worker(dir.path(), &coordinator.url, &cert, &key);
+    // The coordinator checks a registering worker over the connection jobs would use: the
+    // handshake fails, so the worker is refused before any job is sent, and both sides say so.
+    let said =
+        coordinator.proc.wait_log("refused a worker's registration", Duration::from_secs(20));
+    assert!(said.contains("health check") || said.contains("does not serve"), "{said}");
+    let said = worker.wait_log("registration failed; retrying", Duration::from_secs(20));
+    assert!(said.contains("does not answer as a worker"), "{said}");
+    let m = prometheus::parse(&prometheus::scrape(&coordinator.metrics).expect("scrape"))
+        .expect("valid text");
+    assert_eq!(m.value("cgps_workers_alive", &[]), Some(0.0), "the worker never joined");
+    assert_eq!(dispatched(&coordinator.metrics), 0.0, "no job was sent to it");
 }

@@ -10,6 +10,9 @@ use tonic::{Request, Response, Status};
 
 use crate::workers::WorkerPool;
 
+/// How long a registering worker's advertised address has to answer its health check.
+const PROBE_TIMEOUT: Duration = Duration::from_secs(5);
+
 /// The membership API.
 pub struct RegistryApi {
     pool: Arc<WorkerPool>,
@@ -48,6 +51,14 @@ impl WorkerRegistry for RegistryApi {
         }
         if !(advertise_url.starts_with("http://") || advertise_url.starts_with("https://")) {
             return Err(invalid_argument("advertise_url", "must be an http:// or https:// URL"));
+        }
+        if let Err(reason) = self.pool.probe(&advertise_url, PROBE_TIMEOUT).await {
+            tracing::warn!(%peer, worker = %worker_id, %reason, "refused a worker's registration");
+            // UNAVAILABLE, not FAILED_PRECONDITION: a worker retries it (with backoff, logging
+            // the reason), so a transient failure of the check does not end a good worker.
+            return Err(Status::unavailable(format!(
+                "the advertised address does not answer as a worker: {reason}"
+            )));
         }
         self.pool
             .register(&worker_id, &advertise_url, max_jobs as usize)
