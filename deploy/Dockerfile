@@ -43,6 +43,8 @@ HEALTHCHECK --interval=10s --timeout=5s --start-period=10s --retries=3 \
     CMD ["cgps", "health", "127.0.0.1:50051"]
 
 ENTRYPOINT ["cgps"]
-# The default command spells out the contract's default addresses, so `docker run cgps:local`
-# starts a coordinator and tests/tests/deploy_entrypoint.rs can run this exact line.
+# The default command spells out the contract's default addresses, so
+# `docker run -e CGPS_AUTH_TOKEN=... cgps:local` starts a coordinator (without a token it exits
+# and asks for one, or for an explicit --no-auth), and tests/tests/deploy_entrypoint.rs can run
+# this exact line.
 CMD ["coordinator", "--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9100"]

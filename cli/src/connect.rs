@@ -25,7 +25,7 @@ pub struct CoordinatorArgs {
 /// whitespace (a trailing newline) is not part of the token. An empty token is an error
 /// wherever it comes from: a coordinator given one would accept any request whose bearer is
 /// empty, and an empty variable is more likely a failed `export` than a wish to run without
-/// authentication (which is what leaving both out means).
+/// authentication (which `--no-auth` says on a server).
 pub fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
     if let Some(path) = file {
         let t = std::fs::read_to_string(path)
@@ -34,7 +34,7 @@ pub fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
         anyhow::ensure!(
             !t.is_empty(),
             "the token file {} is empty (or only whitespace); write a token into it, or leave \
-             --auth-token-file out to run without authentication",
+             --auth-token-file out (with --no-auth on a server) to run without authentication",
             path.display()
         );
         return Ok(Some(t.to_string()));
@@ -53,6 +53,30 @@ pub fn token(file: &Option<PathBuf>) -> anyhow::Result<Option<String>> {
         Err(std::env::VarError::NotUnicode(_)) => {
             anyhow::bail!("CGPS_AUTH_TOKEN is not valid UTF-8")
         }
+    }
+}
+
+/// The token a server (coordinator or worker) requires, from `--auth-token-file` or
+/// `CGPS_AUTH_TOKEN`, with serving without one an explicit choice: exactly one of a token and
+/// `--no-auth` must be given, so that a lost token file or an unset variable cannot turn
+/// authentication off unnoticed. With `--no-auth` the server warns at start who can reach it.
+pub fn server_token(
+    file: &Option<PathBuf>,
+    no_auth: bool,
+    exposed: &str,
+) -> anyhow::Result<Option<String>> {
+    match (token(file)?, no_auth) {
+        (Some(_), true) => anyhow::bail!(
+            "--no-auth and a token (--auth-token-file or CGPS_AUTH_TOKEN) were both given; choose one"
+        ),
+        (None, false) => anyhow::bail!(
+            "no auth token: give --auth-token-file FILE (or set CGPS_AUTH_TOKEN), or pass --no-auth to serve without authentication"
+        ),
+        (None, true) => {
+            tracing::warn!("serving without authentication (--no-auth): {exposed}");
+            Ok(None)
+        }
+        (token, false) => Ok(token),
     }
 }
 

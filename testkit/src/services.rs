@@ -42,6 +42,7 @@ impl Coordinator {
             "2".into(),
         ];
         args.extend(extra.iter().map(|s| s.to_string()));
+        args.extend(no_auth(extra, env));
         let log = dir.join(format!("coordinator-{port}-{}.log", unique()));
         let proc = Proc::spawn("coordinator", &mut cgps(&args, env), &log);
         proc.wait_log("coordinator listening", Duration::from_secs(20));
@@ -88,11 +89,21 @@ impl Worker {
             "json".into(),
         ];
         args.extend(extra.iter().map(|s| s.to_string()));
+        args.extend(no_auth(extra, env));
         let log = dir.join(format!("worker-{port}.log"));
         let proc = Proc::spawn("worker", &mut cgps(&args, env), &log);
         proc.wait_log("worker listening", Duration::from_secs(20));
         Self { proc, metrics: format!("127.0.0.1:{metrics_port}") }
     }
+}
+
+/// `--no-auth` for a service started with neither a token file nor `CGPS_AUTH_TOKEN`: the
+/// services refuse to serve without authentication unless told to.
+fn no_auth(extra: &[&str], env: &[(&str, String)]) -> Option<String> {
+    let has_token = extra.contains(&"--auth-token-file")
+        || env.iter().any(|(k, _)| *k == "CGPS_AUTH_TOKEN")
+        || std::env::var_os("CGPS_AUTH_TOKEN").is_some();
+    (!has_token).then(|| "--no-auth".to_string())
 }
 
 /// `cgps args...` with `env` on top of this process's environment, logging at info level.

@@ -187,7 +187,21 @@ fn dockerfile_entrypoint_cmd_and_healthcheck_run() {
     );
 
     let lo = Loopback::new("docker");
-    let env = lo.rewrite_env(&dockerfile_env(&instructions));
+    let mut env = lo.rewrite_env(&dockerfile_env(&instructions));
+    // The default command serves only with a token (or an explicit --no-auth): `docker run`
+    // without one exits and says so.
+    let refused = run(
+        &lo.rewrite_all(&{
+            let mut argv = entrypoint.clone();
+            argv.extend(cmd.iter().cloned());
+            argv
+        }),
+        &env,
+        Duration::from_secs(30),
+    );
+    assert!(!refused.status.success(), "the image served without a token");
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--no-auth"), "{refused:?}");
+    env.insert("CGPS_AUTH_TOKEN".into(), "image-test-token".into());
     let health = lo.rewrite_all(&health);
 
     // Nothing listens yet: the health check must fail, or it proves nothing below.

@@ -57,6 +57,7 @@ fn tls_worker(dir: &Path, coordinator_url: &str, cert: &Path, key: &Path) -> (Pr
         cert.display().to_string(),
         "--tls-key".into(),
         key.display().to_string(),
+        "--no-auth".into(),
     ];
     let log = dir.join(format!("worker-tls-{port}.log"));
     let proc = Proc::spawn("TLS worker", &mut cgps(&args, &[]), &log);

@@ -8,7 +8,7 @@ use std::time::Duration;
 use cgps_coordinator::{CoordinatorSettings, run_coordinator};
 use cgps_proto::serving::{self, ServerTlsFiles};
 
-use crate::connect::token;
+use crate::connect::server_token;
 use crate::telemetry::{self, LogFormat};
 
 /// Run the coordinator: it owns every run (θ, λ, q_i), dispatches trajectory jobs to the
@@ -25,8 +25,13 @@ pub struct Args {
     #[arg(long, env = "CGPS_DATA_DIR", default_value = "./cgps-data")]
     pub data_dir: PathBuf,
     /// A file holding the bearer token clients and workers must send (else CGPS_AUTH_TOKEN).
+    /// One of a token and --no-auth is required.
     #[arg(long)]
     pub auth_token_file: Option<PathBuf>,
+    /// Serve without authentication: any client that reaches the port can submit and cancel
+    /// runs and register workers (a warning is logged at start). For a trusted network only.
+    #[arg(long)]
+    pub no_auth: bool,
     /// PEM certificate for TLS on the gRPC port.
     #[arg(long, requires = "tls_key")]
     pub tls_cert: Option<PathBuf>,
@@ -66,7 +71,11 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let telemetry = telemetry::init(args.log_format, "cgps-coordinator", "info")?;
     let settings = CoordinatorSettings {
         data_dir: args.data_dir,
-        token: token(&args.auth_token_file)?,
+        token: server_token(
+            &args.auth_token_file,
+            args.no_auth,
+            "any client that reaches this port can submit and cancel runs and register workers",
+        )?,
         tls: match (args.tls_cert, args.tls_key) {
             (Some(cert), Some(key)) => {
                 Some(ServerTlsFiles { cert, key, client_ca: args.tls_client_ca })
@@ -82,12 +91,6 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         ..CoordinatorSettings::default()
     };
-    if settings.token.is_none() {
-        tracing::warn!(
-            "no auth token (--auth-token-file or CGPS_AUTH_TOKEN): any client that reaches \
-             this port can submit and cancel runs and register workers"
-        );
-    }
     let listener = serving::bind(args.listen).await?;
     let metrics = serving::bind(args.metrics_listen).await?;
     tracing::info!(grpc = %listener.local_addr()?, metrics = %metrics.local_addr()?, "coordinator listening");

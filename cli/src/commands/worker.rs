@@ -9,7 +9,7 @@ use std::time::Duration;
 use cgps_proto::serving::{self, ServerTlsFiles};
 use cgps_worker::{SimRunner, WorkerSettings, run_worker};
 
-use crate::connect::token;
+use crate::connect::server_token;
 use crate::telemetry::{self, LogFormat};
 
 /// Run a worker: it registers with the coordinator and runs trajectory jobs (Algorithm 2 on
@@ -33,9 +33,14 @@ pub struct Args {
     /// Jobs run at once (default: the number of cores).
     #[arg(long)]
     pub max_jobs: Option<usize>,
-    /// A file holding the bearer token (else CGPS_AUTH_TOKEN).
+    /// A file holding the bearer token (else CGPS_AUTH_TOKEN). One of a token and --no-auth
+    /// is required.
     #[arg(long)]
     pub auth_token_file: Option<PathBuf>,
+    /// Serve and register without authentication: anyone who reaches the worker's port can
+    /// send it jobs (a warning is logged at start). For a trusted network only.
+    #[arg(long)]
+    pub no_auth: bool,
     /// PEM CA to trust for an https:// coordinator URL.
     #[arg(long)]
     pub tls_ca: Option<PathBuf>,
@@ -89,7 +94,11 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         coordinator_url: args.coordinator,
         advertise_url: args.advertise.unwrap_or_else(|| format!("{scheme}://{host}:{port}")),
         max_jobs: args.max_jobs.unwrap_or_else(cores).max(1),
-        token: token(&args.auth_token_file)?,
+        token: server_token(
+            &args.auth_token_file,
+            args.no_auth,
+            "anyone who reaches this port can send the worker jobs",
+        )?,
         tls_ca: args.tls_ca,
         tls,
         drain_timeout: Duration::from_secs_f64(args.drain_timeout),
