@@ -19,6 +19,13 @@ pub struct CoordinatorArgs {
     /// The PEM CA to trust for an https:// coordinator URL.
     #[arg(long)]
     pub tls_ca: Option<PathBuf>,
+    /// A PEM client certificate to present, for a coordinator that requires one
+    /// (its --tls-client-ca).
+    #[arg(long, requires_all = ["tls_key", "tls_ca"])]
+    pub tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
 }
 
 /// The token from `--auth-token-file`, else `CGPS_AUTH_TOKEN`, else none. Surrounding
@@ -67,10 +74,12 @@ pub fn server_token(
 ) -> anyhow::Result<Option<String>> {
     match (token(file)?, no_auth) {
         (Some(_), true) => anyhow::bail!(
-            "--no-auth and a token (--auth-token-file or CGPS_AUTH_TOKEN) were both given; choose one"
+            "--no-auth and a token (--auth-token-file or CGPS_AUTH_TOKEN) were both given; \
+             choose one"
         ),
         (None, false) => anyhow::bail!(
-            "no auth token: give --auth-token-file FILE (or set CGPS_AUTH_TOKEN), or pass --no-auth to serve without authentication"
+            "no auth token: give --auth-token-file FILE (or set CGPS_AUTH_TOKEN), or pass \
+             --no-auth to serve without authentication"
         ),
         (None, true) => {
             tracing::warn!("serving without authentication (--no-auth): {exposed}");
@@ -81,11 +90,16 @@ pub fn server_token(
 }
 
 impl CoordinatorArgs {
+    /// The client certificate and key, when given.
+    fn identity(&self) -> Option<(&std::path::Path, &std::path::Path)> {
+        self.tls_cert.as_deref().zip(self.tls_key.as_deref())
+    }
+
     /// A client to the coordinator (connects on first use).
     pub fn client(&self) -> anyhow::Result<CoordinatorClient<AuthChannel>> {
         let options = ClientOptions {
             tls: match &self.tls_ca {
-                Some(ca) => Some(serving::client_tls(ca)?),
+                Some(ca) => Some(serving::client_tls_with_identity(ca, self.identity())?),
                 None => None,
             },
             token: token(&self.auth_token_file)?,

@@ -43,6 +43,19 @@ pub fn client_tls(ca: &Path) -> std::io::Result<ClientTlsConfig> {
     Ok(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(read(ca)?)))
 }
 
+/// [`client_tls`] that also presents a client certificate (`cert`, `key`: PEM), for a server
+/// that requires one (mutual TLS, the coordinator's `--tls-client-ca`).
+pub fn client_tls_with_identity(
+    ca: &Path,
+    identity: Option<(&Path, &Path)>,
+) -> std::io::Result<ClientTlsConfig> {
+    let tls = client_tls(ca)?;
+    Ok(match identity {
+        Some((cert, key)) => tls.identity(Identity::from_pem(read(cert)?, read(key)?)),
+        None => tls,
+    })
+}
+
 /// The grpc.health.v1 reporter and service; every server starts SERVING and turns
 /// NOT_SERVING when it drains.
 pub async fn health() -> (

@@ -72,7 +72,35 @@ impl Worker {
         extra: &[&str],
         env: &[(&str, String)],
     ) -> Self {
-        let (port, metrics_port) = (free_port(), free_port());
+        Self::spawn(dir, coordinator_url, max_jobs, "http", free_port(), extra, env)
+    }
+
+    /// Starts a worker of one slot that serves TLS with `cert` and `key` on a fresh port and
+    /// advertises it as https://; returns it and that port.
+    pub fn start_tls(
+        dir: &Path,
+        coordinator_url: &str,
+        cert: &Path,
+        key: &Path,
+        extra: &[&str],
+    ) -> (Self, u16) {
+        let port = free_port();
+        let (cert, key) = (cert.display().to_string(), key.display().to_string());
+        let mut args = vec!["--tls-cert", cert.as_str(), "--tls-key", key.as_str()];
+        args.extend(extra);
+        (Self::spawn(dir, coordinator_url, 1, "https", port, &args, &[]), port)
+    }
+
+    fn spawn(
+        dir: &Path,
+        coordinator_url: &str,
+        max_jobs: usize,
+        scheme: &str,
+        port: u16,
+        extra: &[&str],
+        env: &[(&str, String)],
+    ) -> Self {
+        let metrics_port = free_port();
         let mut args: Vec<String> = vec![
             "worker".into(),
             "--coordinator".into(),
@@ -80,7 +108,7 @@ impl Worker {
             "--listen".into(),
             format!("127.0.0.1:{port}"),
             "--advertise".into(),
-            format!("http://127.0.0.1:{port}"),
+            format!("{scheme}://127.0.0.1:{port}"),
             "--metrics-listen".into(),
             format!("127.0.0.1:{metrics_port}"),
             "--max-jobs".into(),

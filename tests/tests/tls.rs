@@ -63,3 +63,90 @@ async fn a_tls_coordinator_trains_with_a_worker_and_a_client_that_trust_its_ca()
         "plaintext is refused by the TLS port"
     );
 }
+
+/// Mutual TLS: a coordinator that requires client certificates (`--tls-client-ca`) serves a
+/// worker that presents its own certificate and a client command given `--tls-cert/--tls-key`;
+/// the same command without a certificate fails the handshake.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_coordinator_that_requires_client_certificates_serves_those_that_present_one() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let ca_key = KeyPair::generate().expect("CA key");
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).expect("CA params");
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let ca_cert = ca_params.self_signed(&ca_key).expect("CA cert");
+    let issuer = Issuer::new(ca_params, ca_key);
+    let path = |p: &std::path::Path| p.to_str().expect("utf-8").to_string();
+    let ca = dir.path().join("ca.pem");
+    std::fs::write(&ca, ca_cert.pem()).expect("write");
+    // One certificate per party, all for loopback and all signed by the CA.
+    let leaf = |name: &str| {
+        let key = KeyPair::generate().expect("key");
+        let cert = CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()])
+            .expect("params")
+            .signed_by(&key, &issuer)
+            .expect("cert");
+        let (c, k) =
+            (dir.path().join(format!("{name}.pem")), dir.path().join(format!("{name}.key")));
+        std::fs::write(&c, cert.pem()).expect("write");
+        std::fs::write(&k, key.serialize_pem()).expect("write");
+        (path(&c), path(&k))
+    };
+    let (server_cert, server_key) = leaf("server");
+    let (worker_cert, worker_key) = leaf("worker");
+    let (client_cert, client_key) = leaf("client");
+    let ca_arg = path(&ca);
+
+    let port = free_port();
+    let coordinator = Coordinator::start(
+        dir.path(),
+        &dir.path().join("data"),
+        port,
+        &[
+            "--tls-cert",
+            &server_cert,
+            "--tls-key",
+            &server_key,
+            "--tls-client-ca",
+            &ca_arg,
+            "--worker-tls-ca",
+            &ca_arg,
+        ],
+        &[],
+    );
+    let url = format!("https://127.0.0.1:{port}");
+    let (_worker, _) = Worker::start_tls(
+        dir.path(),
+        &url,
+        std::path::Path::new(&worker_cert),
+        std::path::Path::new(&worker_key),
+        &["--tls-ca", &ca_arg],
+    );
+    wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
+
+    let with_cert = ["--coordinator", &url, "--tls-ca", &ca_arg, "--tls-cert", &client_cert];
+    let with_cert: Vec<&str> = with_cert.into_iter().chain(["--tls-key", &client_key]).collect();
+    let tiny = dir.path().join("tiny.toml");
+    std::fs::write(&tiny, config("swimmer-tiny.toml")).expect("config");
+    let mut submit_args = vec!["submit", tiny.to_str().expect("utf-8"), "--wait"];
+    submit_args.extend(&with_cert);
+    let (code, out) = run_cli(&submit_args);
+    assert_eq!(code, Some(0), "a client with a certificate submits and waits: {out}");
+    let mut runs = vec!["runs"];
+    runs.extend(&with_cert);
+    let (code, listing) = run_cli(&runs);
+    assert_eq!(code, Some(0), "{listing}");
+    assert!(listing.contains("succeeded"), "{listing}");
+    let (code, out) = run_cli(&["runs", "--coordinator", &url, "--tls-ca", &ca_arg]);
+    assert_ne!(code, Some(0), "without a client certificate the handshake fails: {out}");
+    let (code, out) = run_cli(&[
+        "health",
+        &url,
+        "--tls-ca",
+        &ca_arg,
+        "--tls-cert",
+        &client_cert,
+        "--tls-key",
+        &client_key,
+    ]);
+    assert_eq!((code, out.trim()), (Some(0), "SERVING"), "{out}");
+}

@@ -10,8 +10,8 @@ use std::time::Duration;
 use cgps_proto::client::{self, ClientOptions};
 use cgps_proto::pb;
 use cgps_proto::serving;
-use cgps_testkit::procs::{Proc, free_port};
-use cgps_testkit::services::{Coordinator, cgps};
+use cgps_testkit::procs::free_port;
+use cgps_testkit::services::{Coordinator, Worker};
 use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
 use cgps_tests::config;
 use cgps_tests::prometheus;
@@ -36,35 +36,6 @@ fn test_ca(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     (ca, cert, key)
 }
 
-/// A worker serving TLS on a fresh port; returns it and its port.
-fn tls_worker(dir: &Path, coordinator_url: &str, cert: &Path, key: &Path) -> (Proc, u16) {
-    let (port, metrics_port) = (free_port(), free_port());
-    let args: Vec<String> = vec![
-        "worker".into(),
-        "--coordinator".into(),
-        coordinator_url.into(),
-        "--listen".into(),
-        format!("127.0.0.1:{port}"),
-        "--advertise".into(),
-        format!("https://127.0.0.1:{port}"),
-        "--metrics-listen".into(),
-        format!("127.0.0.1:{metrics_port}"),
-        "--max-jobs".into(),
-        "1".into(),
-        "--log-format".into(),
-        "json".into(),
-        "--tls-cert".into(),
-        cert.display().to_string(),
-        "--tls-key".into(),
-        key.display().to_string(),
-        "--no-auth".into(),
-    ];
-    let log = dir.join(format!("worker-tls-{port}.log"));
-    let proc = Proc::spawn("TLS worker", &mut cgps(&args, &[]), &log);
-    proc.wait_log("worker listening", Duration::from_secs(20));
-    (proc, port)
-}
-
 fn dispatched(metrics: &str) -> f64 {
     let m = prometheus::parse(&prometheus::scrape(metrics).expect("scrape")).expect("parses");
     m.value("cgps_jobs_dispatched_total", &[]).unwrap_or(0.0)
@@ -83,7 +54,7 @@ async fn a_tls_worker_serves_a_coordinator_that_trusts_its_ca_and_refuses_plaint
         &["--worker-tls-ca", &ca_arg],
         &[],
     );
-    let (_worker, worker_port) = tls_worker(dir.path(), &coordinator.url, &cert, &key);
+    let (_worker, worker_port) = Worker::start_tls(dir.path(), &coordinator.url, &cert, &key, &[]);
     wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
 
     let mut c = cgps_tests::clients::coordinator(&coordinator.url, None);
@@ -130,13 +101,13 @@ async fn a_coordinator_that_does_not_trust_the_workers_ca_cannot_use_it() {
         &["--worker-tls-ca", &other_arg],
         &[],
     );
-    let (worker, _) = tls_worker(dir.path(), &coordinator.url, &cert, &key);
+    let (worker, _) = Worker::start_tls(dir.path(), &coordinator.url, &cert, &key, &[]);
     // The coordinator checks a registering worker over the connection jobs would use: the
     // handshake fails, so the worker is refused before any job is sent, and both sides say so.
     let said =
         coordinator.proc.wait_log("refused a worker's registration", Duration::from_secs(20));
     assert!(said.contains("health check") || said.contains("does not serve"), "{said}");
-    let said = worker.wait_log("registration failed; retrying", Duration::from_secs(20));
+    let said = worker.proc.wait_log("registration failed; retrying", Duration::from_secs(20));
     assert!(said.contains("does not answer as a worker"), "{said}");
     let m = prometheus::parse(&prometheus::scrape(&coordinator.metrics).expect("scrape"))
         .expect("valid text");

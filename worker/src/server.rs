@@ -59,8 +59,13 @@ pub async fn run_worker(
 ) -> Result<(), WorkerError> {
     let state = Arc::new(WorkerState::new(settings.worker_id.clone(), settings.max_jobs.max(1)));
     let options = ClientOptions {
+        // The worker's own certificate, when it has one, is also its client certificate
+        // toward the coordinator, for a coordinator that requires one (mutual TLS).
         tls: match &settings.tls_ca {
-            Some(ca) => Some(serving::client_tls(ca)?),
+            Some(ca) => Some(serving::client_tls_with_identity(
+                ca,
+                settings.tls.as_ref().map(|t| (t.cert.as_path(), t.key.as_path())),
+            )?),
             None => None,
         },
         token: settings.token.clone(),

@@ -22,6 +22,12 @@ pub struct Args {
     /// The PEM CA to trust for an https:// server (its certificate's issuer).
     #[arg(long)]
     pub tls_ca: Option<std::path::PathBuf>,
+    /// A PEM client certificate to present, for a server that requires one (mutual TLS).
+    #[arg(long, requires_all = ["tls_key", "tls_ca"])]
+    pub tls_cert: Option<std::path::PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<std::path::PathBuf>,
 }
 
 /// Probes once.
@@ -32,8 +38,11 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         if args.addr.contains("://") { args.addr.clone() } else { format!("http://{}", args.addr) };
     let tls = match &args.tls_ca {
         Some(ca) => Some(
-            cgps_proto::serving::client_tls(ca)
-                .map_err(|e| anyhow::anyhow!("reading the TLS CA {}: {e}", ca.display()))?,
+            cgps_proto::serving::client_tls_with_identity(
+                ca,
+                args.tls_cert.as_deref().zip(args.tls_key.as_deref()),
+            )
+            .map_err(|e| anyhow::anyhow!("reading the TLS files: {e}"))?,
         ),
         None => None,
     };
