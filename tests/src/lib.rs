@@ -4,10 +4,12 @@
 //!
 //! | module | what it holds |
 //! |---|---|
+//! | [`certs`] | a test certificate authority and the certificates it signs |
 //! | [`clients`] | gRPC clients and event streams |
 //! | [`prometheus`] | a strict parser of the Prometheus text format and a `/metrics` scraper |
 //! | [`otlp`] | a small OTLP/gRPC trace collector |
 
+pub mod certs;
 pub mod clients;
 pub mod otlp;
 pub mod prometheus;

@@ -8,28 +8,16 @@ use cgps_proto::pb;
 use cgps_proto::serving;
 use cgps_testkit::procs::free_port;
 use cgps_testkit::services::{Coordinator, Worker, run_cli};
+use cgps_tests::certs::TestCa;
 use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
 use cgps_tests::config;
-use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_tls_coordinator_trains_with_a_worker_and_a_client_that_trust_its_ca() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let ca_key = KeyPair::generate().expect("CA key");
-    let mut ca_params = CertificateParams::new(Vec::<String>::new()).expect("CA params");
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca_params.self_signed(&ca_key).expect("CA cert");
-    let issuer = Issuer::new(ca_params, ca_key);
-    let leaf_key = KeyPair::generate().expect("server key");
-    let leaf = CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()])
-        .expect("server params")
-        .signed_by(&leaf_key, &issuer)
-        .expect("server cert");
-    let (ca, cert, key) =
-        (dir.path().join("ca.pem"), dir.path().join("server.pem"), dir.path().join("server.key"));
-    std::fs::write(&ca, ca_cert.pem()).expect("write");
-    std::fs::write(&cert, leaf.pem()).expect("write");
-    std::fs::write(&key, leaf_key.serialize_pem()).expect("write");
+    let test_ca = TestCa::new(dir.path());
+    let (cert, key) = test_ca.leaf("server");
+    let ca = test_ca.ca.clone();
     let path = |p: &std::path::Path| p.to_str().expect("utf-8").to_string();
 
     let port = free_port();
@@ -70,27 +58,13 @@ async fn a_tls_coordinator_trains_with_a_worker_and_a_client_that_trust_its_ca()
 #[tokio::test(flavor = "multi_thread")]
 async fn a_coordinator_that_requires_client_certificates_serves_those_that_present_one() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let ca_key = KeyPair::generate().expect("CA key");
-    let mut ca_params = CertificateParams::new(Vec::<String>::new()).expect("CA params");
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca_params.self_signed(&ca_key).expect("CA cert");
-    let issuer = Issuer::new(ca_params, ca_key);
+    let test_ca = TestCa::new(dir.path());
     let path = |p: &std::path::Path| p.to_str().expect("utf-8").to_string();
-    let ca = dir.path().join("ca.pem");
-    std::fs::write(&ca, ca_cert.pem()).expect("write");
-    // One certificate per party, all for loopback and all signed by the CA.
     let leaf = |name: &str| {
-        let key = KeyPair::generate().expect("key");
-        let cert = CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()])
-            .expect("params")
-            .signed_by(&key, &issuer)
-            .expect("cert");
-        let (c, k) =
-            (dir.path().join(format!("{name}.pem")), dir.path().join(format!("{name}.key")));
-        std::fs::write(&c, cert.pem()).expect("write");
-        std::fs::write(&k, key.serialize_pem()).expect("write");
-        (path(&c), path(&k))
+        let (cert, key) = test_ca.leaf(name);
+        (path(&cert), path(&key))
     };
+    let ca = test_ca.ca.clone();
     let (server_cert, server_key) = leaf("server");
     let (worker_cert, worker_key) = leaf("worker");
     let (client_cert, client_key) = leaf("client");

@@ -12,28 +12,17 @@ use cgps_proto::pb;
 use cgps_proto::serving;
 use cgps_testkit::procs::free_port;
 use cgps_testkit::services::{Coordinator, Worker};
+use cgps_tests::certs::TestCa;
 use cgps_tests::clients::{get_run, submit, wait_workers, watch_all};
 use cgps_tests::config;
 use cgps_tests::prometheus;
-use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
 
 /// A test CA and a server certificate for 127.0.0.1 signed by it: (ca, cert, key) files.
+/// A test CA and a worker certificate it signs: (CA, certificate, key).
 fn test_ca(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
-    let ca_key = KeyPair::generate().expect("CA key");
-    let mut ca_params = CertificateParams::new(Vec::<String>::new()).expect("CA params");
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca_params.self_signed(&ca_key).expect("CA cert");
-    let issuer = Issuer::new(ca_params, ca_key);
-    let leaf_key = KeyPair::generate().expect("worker key");
-    let leaf = CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()])
-        .expect("worker params")
-        .signed_by(&leaf_key, &issuer)
-        .expect("worker cert");
-    let (ca, cert, key) = (dir.join("ca.pem"), dir.join("worker.pem"), dir.join("worker.key"));
-    std::fs::write(&ca, ca_cert.pem()).expect("write");
-    std::fs::write(&cert, leaf.pem()).expect("write");
-    std::fs::write(&key, leaf_key.serialize_pem()).expect("write");
-    (ca, cert, key)
+    let ca = TestCa::new(dir);
+    let (cert, key) = ca.leaf("worker");
+    (ca.ca, cert, key)
 }
 
 fn dispatched(metrics: &str) -> f64 {
