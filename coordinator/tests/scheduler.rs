@@ -267,7 +267,7 @@ async fn an_address_that_is_not_a_worker_is_dropped_and_its_job_runs_elsewhere()
 #[tokio::test(flavor = "multi_thread")]
 async fn a_job_past_its_deadline_is_retried_without_dropping_the_worker() {
     let (mut scheduler, runner, _stop) = setup(Answer::Slow, 1).await;
-    // The deadline passes while the worker computes (SLOW is 800 ms); one attempt only, so
+    // The deadline passes while the worker computes; one attempt only, so
     // the run ends at once and the pool can be inspected.
     scheduler.job_timeout = Duration::from_millis(200);
     scheduler.max_attempts = 1;

@@ -297,7 +297,7 @@ impl Cgps {
         let start = Instant::now();
         let mut pending =
             self.take_pending(Phase::ResultsApplied, "update_policy", "apply_results()")?;
-        // The method updates a copy, so that a failed update leaves the policy as it was.
+        // The method updates a copy, so that a failed update leaves the policy unchanged.
         let mut policy = self.run.policy.clone();
         let update =
             self.method.get_mut().update_policy(&self.run, &pending.results, &mut policy)?;

@@ -65,7 +65,7 @@ struct Accepted {
 enum Source {
     /// A guiding distribution: q_i's controller u ~ N(û_t + K_t (x − x̂_t), A_t).
     Guiding(TrajectoryDistribution),
-    /// A policy that was sampled.
+    /// A sampled policy.
     Policy(GaussianMlpPolicy),
 }
 
