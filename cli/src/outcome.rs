@@ -90,6 +90,7 @@ mod tests {
                 q_cost: Some(1.0),
                 mean_forward_velocity: 0.0,
                 fell: false,
+                fell_at: None,
                 passed,
                 failure: None,
             }],

@@ -28,6 +28,10 @@ pub struct ConditionVerdict {
     pub mean_forward_velocity: f64,
     /// Whether the robot fell (the walker's torso too low or tilted; never for the swimmer).
     pub fell: bool,
+    /// When it fell: the time of the first state that failed the fall test, s from the start.
+    /// Absent when it did not fall (and in verdicts written before it was recorded).
+    #[serde(default)]
+    pub fell_at: Option<f64>,
     /// Whether the rollout passed the task test.
     pub passed: bool,
     /// Why the rollout could not be judged (it diverged or left the simulator's range); such a
@@ -99,7 +103,7 @@ impl fmt::Display for Verdict {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{:<9} {:>9} {:>12} {:>12} {:>7} {:>13} {:>5} {:>7}",
+            "{:<9} {:>9} {:>12} {:>12} {:>7} {:>13} {:>9} {:>7}",
             "split", "condition", "policy cost", "q cost", "pi/q", "velocity m/s", "fell", "task"
         )?;
         for c in &self.conditions {
@@ -114,12 +118,16 @@ impl fmt::Display for Verdict {
             } else {
                 format!("{:.3}", c.mean_forward_velocity)
             };
+            let fell = match (c.fell, c.fell_at) {
+                (true, Some(t)) => format!("at {t:.2} s"),
+                (true, None) => "yes".to_string(),
+                (false, _) => "no".to_string(),
+            };
             writeln!(
                 f,
-                "{split:<9} {:>9} {:>12.4} {q:>12} {ratio:>7} {velocity:>13} {:>5} {:>7}",
+                "{split:<9} {:>9} {:>12.4} {q:>12} {ratio:>7} {velocity:>13} {fell:>9} {:>7}",
                 c.condition,
                 c.policy_cost,
-                if c.fell { "yes" } else { "no" },
                 c.outcome()
             )?;
         }
@@ -139,6 +147,7 @@ mod tests {
             q_cost: (split == Split::Train).then_some(8.0),
             mean_forward_velocity: 0.3,
             fell,
+            fell_at: fell.then_some(1.5),
             passed,
             failure: None,
         }

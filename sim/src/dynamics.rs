@@ -91,6 +91,12 @@ impl RobotDynamics {
         &self.terrain
     }
 
+    /// The same robot on the same ground with no push: the walking the push interrupts.
+    /// Cheap: the template world is shared.
+    pub fn without_push(&self) -> Self {
+        Self { push: None, ..self.clone() }
+    }
+
     /// The push, if this condition has one.
     pub fn push(&self) -> Option<&PushSpec> {
         self.push.as_ref()

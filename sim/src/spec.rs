@@ -56,13 +56,21 @@ pub struct InitialPerturbation {
     /// Standard deviation of p(x_1) around the perturbed mean (the covariance is diagonal,
     /// 0 for root x), same units. Default 0: a point mass.
     pub spread_std: f64,
+    /// Walker: start from a state of an example gait cycle, the one the demonstration
+    /// controller reaches after this many steps of walking from the perturbed nominal state on
+    /// the condition's ground, with no push. At most 10000. Default 0: the perturbed nominal
+    /// state itself, standing still.
+    pub gait_steps: usize,
 }
 
 impl Default for InitialPerturbation {
     fn default() -> Self {
-        Self { seed: 0, position_std: 0.0, velocity_std: 0.0, spread_std: 0.0 }
+        Self { seed: 0, position_std: 0.0, velocity_std: 0.0, spread_std: 0.0, gait_steps: 0 }
     }
 }
+
+/// The longest walk [`InitialPerturbation::gait_steps`] may ask for before a run starts.
+pub const MAX_GAIT_STEPS: usize = 10_000;
 
 /// One initial condition: its ground, push and initial-state perturbation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -378,6 +386,15 @@ impl TaskSpec {
                     supports(TaskPart::Terrain, &format!("{name}.terrain"))?;
                 }
                 let p = &c.initial;
+                if p.gait_steps > 0 {
+                    supports(TaskPart::DemoPolicy, &format!("{name}.initial.gait_steps"))?;
+                }
+                if p.gait_steps > MAX_GAIT_STEPS {
+                    return Err(invalid(
+                        format!("{name}.initial.gait_steps"),
+                        format!("must be at most {MAX_GAIT_STEPS}, got {}", p.gait_steps),
+                    ));
+                }
                 for (field, v) in [
                     ("position_std", p.position_std),
                     ("velocity_std", p.velocity_std),

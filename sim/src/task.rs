@@ -13,6 +13,7 @@ use crate::cost::TaskCost;
 use crate::dynamics::RobotDynamics;
 use crate::error::{Result, SimError};
 use crate::robots::{Robot, RobotModel, root};
+use crate::simbicon::Simbicon;
 use crate::spec::{ConditionSpec, TaskSpec};
 
 /// One built condition.
@@ -40,6 +41,8 @@ pub struct SuccessReport {
     /// Walker: whether the torso went below the height threshold or beyond the angle bound at
     /// some step. Always false for the swimmer.
     pub fell: bool,
+    /// The first step whose state failed the fall test, when it fell.
+    pub fell_at_step: Option<usize>,
     /// Lowest torso height above the ground over the rollout, m.
     pub min_height: f64,
     /// Largest |root angle| over the rollout, rad.
@@ -79,7 +82,8 @@ impl TaskSpec {
     }
 
     /// p(x_1) of condition `c`: the perturbed nominal state, where the robot would stand on
-    /// the condition's ground ([`Robot::stand`]), with a diagonal spread. With gait
+    /// the condition's ground ([`Robot::stand`]), walked on by the demonstration for
+    /// `gait_steps` steps if asked, with a diagonal spread. With gait
     /// features the mean's features are read from its physical part and get no spread (a
     /// sample's features are the mean's until the first step recomputes them).
     fn initial_state(&self, c: &ConditionSpec, dynamics: &RobotDynamics) -> Result<InitialState> {
@@ -93,7 +97,19 @@ impl TaskSpec {
             mean[i] += std * z;
         }
         self.robot.as_robot().stand(&mut mean, dynamics.model(), dynamics.terrain());
-        let mean = dynamics.observe(mean.as_slice());
+        let mut mean = dynamics.observe(mean.as_slice());
+        if p.gait_steps > 0 {
+            let walking = dynamics.without_push();
+            let mut controller = Simbicon::new(
+                self.demo.clone(),
+                dynamics.model().clone(),
+                dynamics.terrain().clone(),
+            )?;
+            for t in 0..p.gait_steps {
+                let u = controller.action(&mean);
+                mean = walking.try_step(t, &mean, &u)?;
+            }
+        }
         let mut cov = DMatrix::zeros(mean.len(), mean.len());
         for i in 1..n {
             cov[(i, i)] = p.spread_std * p.spread_std;
@@ -228,6 +244,9 @@ impl Task {
             xs.iter().map(|x| cond.cost.height_above_ground(x)).fold(f64::INFINITY, f64::min);
         let max_abs_angle = xs.iter().map(|x| x[root::ANGLE].abs()).fold(0.0, f64::max);
         let fell = self.robot().fell(min_height, max_abs_angle, s);
+        let fell_at_step = xs.iter().position(|x| {
+            self.robot().fell(cond.cost.height_above_ground(x), x[root::ANGLE].abs(), s)
+        });
         let target = cond.cost.params().target_velocity;
         let fast_enough = mean_forward_velocity >= s.velocity_fraction * target;
         let mean_cost = if us.is_empty() {
@@ -241,6 +260,7 @@ impl Task {
             success: !fell && fast_enough,
             mean_forward_velocity,
             fell,
+            fell_at_step,
             min_height,
             max_abs_angle,
             mean_cost,

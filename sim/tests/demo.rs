@@ -75,3 +75,43 @@ fn the_timed_machines_fields_are_unknown() {
     }
     assert!(toml::from_str::<SimbiconParams>("kp_hip = 90.0").is_ok());
 }
+
+/// A walker given no torques falls, and the report's fall step is the first state that
+/// fails the fall test (torso too low or tilted too far), with none before it.
+#[test]
+fn the_fall_step_is_the_first_state_that_fails_the_fall_test() {
+    let task = common::walker_task(&[], 200);
+    let dynamics = task.dynamics(Split::Train, 0).expect("dynamics");
+    let mut xs = vec![task.initial(Split::Train, 0).expect("initial").mean().clone()];
+    let us = vec![nalgebra::DVector::zeros(6); 200];
+    for t in 0..199 {
+        xs.push(dynamics.try_step(t, &xs[t], &us[t]).expect("step"));
+    }
+    let report = task.success(Split::Train, 0, &xs, &us).expect("report");
+    let step = report.fell_at_step.expect("a limp walker falls");
+    assert!(report.fell && step > 0, "{report:?}");
+    let cost = task.cost(Split::Train, 0).expect("cost");
+    let bounds = &task.spec().success;
+    let fails = |x: &nalgebra::DVector<f64>| {
+        cost.height_above_ground(x) < bounds.min_height || x[2].abs() > bounds.max_torso_angle
+    };
+    assert!(fails(&xs[step]), "state {step} fails the test");
+    assert!(!xs[..step].iter().any(fails), "no state before {step} does");
+    let demo = common::demo(&task, 0, 200);
+    let walked = task.success(Split::Train, 0, &demo.x, &demo.u).expect("report");
+    assert_eq!((walked.fell, walked.fell_at_step), (false, None));
+}
+
+/// The demonstration of a pushed condition is the walk the push interrupts: the same rollout
+/// as on the condition without the push (the initialization tracks that walk through the push).
+#[test]
+fn a_pushed_conditions_demonstration_is_the_unpushed_walk() {
+    let push = cgps_sim::PushSpec { force: 500.0, duration: 0.1, at_step: 40 };
+    let pushed = common::pushed_walker(push, 150);
+    let walking = common::walker_task(&[], 150);
+    assert_eq!(common::demo(&pushed, 0, 150).x, common::demo(&walking, 0, 150).x);
+    // The push itself is in the condition's dynamics.
+    let dynamics = pushed.dynamics(Split::Train, 0).expect("dynamics");
+    assert_eq!(dynamics.push_force(40), 500.0);
+    assert_eq!(dynamics.without_push().push_force(40), 0.0);
+}

@@ -44,3 +44,30 @@ fn perturbed_walker_starts_stand_on_their_lower_foot() {
     let nominal = spec.nominal_initial_state();
     assert_eq!(task.initial(Split::Train, 8).expect("initial").mean(), &nominal);
 }
+
+/// A start from the gait cycle (`gait_steps`) is the demonstration's own state that many steps
+/// into its walk from the standing start, with no push, whatever push the condition holds.
+#[test]
+fn a_start_from_the_gait_cycle_is_the_walking_demonstrations_state() {
+    let mut spec = TaskSpec::walker_default();
+    spec.horizon = Some(200);
+    let standing = spec.build().expect("task");
+    let walk = cgps_sim::demo::demo_rollout(&standing, Split::Train, 0, 121).expect("demo");
+    for push in [None, Some(cgps_sim::PushSpec { force: -400.0, duration: 0.1, at_step: 0 })] {
+        let mut spec = spec.clone();
+        spec.train[0].initial.gait_steps = 120;
+        spec.train[0].push = push;
+        let task = spec.build().expect("task");
+        let x0 = task.initial(Split::Train, 0).expect("initial").mean();
+        assert_eq!(x0, &walk.x[120], "push {push:?}");
+        assert!(x0[0] > 0.5, "it has walked forward: root x {}", x0[0]);
+    }
+    let mut swimmer = TaskSpec::swimmer_default();
+    swimmer.train[0].initial.gait_steps = 10;
+    let e = swimmer.build().err().expect("the swimmer has no gait to start from");
+    assert!(e.to_string().contains("train[0].initial.gait_steps"), "{e}");
+    let mut too_long = spec.clone();
+    too_long.train[0].initial.gait_steps = cgps_sim::spec::MAX_GAIT_STEPS + 1;
+    let e = too_long.build().err().expect("too long a walk");
+    assert!(e.to_string().contains("at most 10000"), "{e}");
+}

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use cgps_core::cgps::Algorithm;
 
-use crate::experiment::figure::{copy_renders, figure, plot_name};
+use crate::experiment::figure::{copy_renders, figure, plot_name, render_name};
 use crate::experiment::generated;
 use crate::experiment::judge::{self, Outcome};
 use crate::experiment::page::{self, TaskResults};
@@ -37,7 +37,9 @@ pub struct Args {
     /// directory beside it.
     ///
     /// The generated part is the lines between `<!-- generated: begin -->` and
-    /// `<!-- generated: end -->`; the rest of the page is hand-written and kept byte for byte.
+    /// `<!-- generated: end -->` (for a spec that names a `section`, between
+    /// `<!-- generated: SECTION begin -->` and `<!-- generated: SECTION end -->`); the rest of
+    /// the page is hand-written and kept byte for byte.
     /// A missing page is created with the markers; a page without them is an error, reported
     /// before anything is trained.
     #[arg(long, default_value = "docs/RESULTS.md")]
@@ -61,7 +63,8 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let spec = Spec::load(&args.spec)?;
     // Before any training, which can take hours: a page whose generated part cannot be
     // found would otherwise fail only at the end.
-    generated::check(&args.results)?;
+    let markers = generated::Markers::for_section(spec.section.as_deref());
+    generated::check(&args.results, &markers)?;
     let results_dir = args.results.parent().unwrap_or(Path::new(".")).join("results");
     std::fs::create_dir_all(&results_dir)?;
 
@@ -90,14 +93,22 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         )?;
         let cgps_run = run::run_dir(&run::method_dir(&args.out, &task.name, Algorithm::Cgps));
         let rendered = copy_renders(&cgps_run, &results_dir, &task.name)?;
+        let rendered_test =
+            results_dir.join(render_name(&task.name, "test.svg")).exists() && rendered;
         tasks.push(TaskResults {
             name: task.name.clone(),
             config: task.config.clone(),
             outcomes,
             rendered,
+            rendered_test,
         });
     }
-    generated::write(&args.results, &page::generated(&command_line(&args), &tasks))?;
+    let command = command_line(&args);
+    let text = match spec.section {
+        Some(_) => page::generalization(&command, &tasks),
+        None => page::generated(&command, &tasks),
+    };
+    generated::write(&args.results, &markers, &text)?;
     println!("wrote {}", args.results.display());
     if args.check && !cgps_ok {
         eprintln!("CGPS did not succeed on every task");

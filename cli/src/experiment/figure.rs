@@ -13,8 +13,10 @@ use crate::run_dir::mean;
 const COLORS: [&str; 7] =
     ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"];
 
-/// The two renders `cgps train` writes per render iteration, by their names' endings.
-const RENDER_KINDS: [&str; 2] = ["train.svg", "train-animated.svg"];
+/// The renders `cgps train` writes per render iteration, by their names' endings: the
+/// training conditions, and the held-out ones where the task has them.
+const RENDER_KINDS: [&str; 4] =
+    ["train.svg", "train-animated.svg", "test.svg", "test-animated.svg"];
 
 /// Figure 1's style: the deterministic policy's mean cost per iteration for each method on
 /// the training conditions (solid) and, where the task has them, the held-out ones (dotted),
@@ -65,7 +67,8 @@ fn initial_example_cost(runs: &[&Run]) -> Option<f64> {
 }
 
 /// Copies the last renders of the CGPS run directory `run_dir` (the latest of each kind in its
-/// `renders/`) to `results/TASK-cgps-train.svg` and `results/TASK-cgps-train-animated.svg`.
+/// `renders/`) to `results/TASK-cgps-train.svg`, `results/TASK-cgps-train-animated.svg` and,
+/// where the task has held-out conditions, `results/TASK-cgps-test.svg` and its animation.
 /// Whether `results/TASK-cgps-train.svg` exists afterwards, copied now or earlier.
 pub fn copy_renders(run_dir: &Path, results: &Path, task: &str) -> anyhow::Result<bool> {
     let renders = run_dir.join("renders");

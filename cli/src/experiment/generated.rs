@@ -1,6 +1,8 @@
 //! The results page's generated part and how it is kept apart from the hand-written rest.
 //!
-//! The generated part lies between two marker lines, [`BEGIN`] and [`END`]. `cgps experiment`
+//! The generated part lies between two marker lines, [`BEGIN`] and [`END`], or, for a page that
+//! holds several experiments, a pair named by each experiment's section ([`Markers::section`]:
+//! `<!-- generated: figure3 begin -->` and `<!-- generated: figure3 end -->`). `cgps experiment`
 //! replaces what is between them and leaves every byte outside them unchanged, so the page's
 //! hand-written sections (its introduction, "Shipped configs", the discussion) can sit above
 //! and below the generated part and are never touched. A marker counts only as a whole line
@@ -25,6 +27,37 @@ pub const BEGIN: &str = "<!-- generated: begin -->";
 /// The line that closes the generated part.
 pub const END: &str = "<!-- generated: end -->";
 
+/// The two marker lines of one generated part.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Markers {
+    /// The line that opens it.
+    pub begin: String,
+    /// The line that closes it.
+    pub end: String,
+}
+
+impl Default for Markers {
+    /// [`BEGIN`] and [`END`]: the page's one generated part.
+    fn default() -> Self {
+        Self { begin: BEGIN.into(), end: END.into() }
+    }
+}
+
+impl Markers {
+    /// The markers of the generated part named `name`, one of several in a page.
+    pub fn section(name: &str) -> Self {
+        Self {
+            begin: format!("<!-- generated: {name} begin -->"),
+            end: format!("<!-- generated: {name} end -->"),
+        }
+    }
+
+    /// The markers of an experiment's part: its section's if it names one, else the default.
+    pub fn for_section(name: Option<&str>) -> Self {
+        name.map_or_else(Self::default, Self::section)
+    }
+}
+
 /// What a page created from nothing says above its generated part.
 const NEW_PAGE_HEAD: &str = "\
 # Results
@@ -35,14 +68,14 @@ Everything outside it is written by hand, and the command keeps it byte for byte
 ";
 
 /// Why the generated part of a page cannot be found, or a generated text cannot go in one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum MarkerError {
     /// The page has no line that is this marker.
-    Missing(&'static str),
+    Missing(String),
     /// The page has this marker on more than one line (the count).
-    Repeated(&'static str, usize),
-    /// The [`END`] line comes before the [`BEGIN`] line.
-    OutOfOrder,
+    Repeated(String, usize),
+    /// The closing line comes before the opening one (the markers).
+    OutOfOrder(Markers),
     /// The generated text itself holds a marker line, so the page it makes would not have
     /// one generated part.
     InGenerated,
@@ -50,14 +83,36 @@ pub enum MarkerError {
 
 impl fmt::Display for MarkerError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let how = format!(
-            "the generated part goes between a line `{BEGIN}` and a line `{END}`, and the \
-             text outside them is kept as written"
-        );
+        let how = |begin: &str, end: &str| {
+            format!(
+                "the generated part goes between a line `{begin}` and a line `{end}`, and the \
+                 text outside them is kept as written"
+            )
+        };
+        // The marker named is the one the message is about; its partner is the same pair's.
+        let pair = |m: &str| {
+            if m.ends_with("end -->") {
+                (m.replacen("end -->", "begin -->", 1), m.to_string())
+            } else {
+                (m.to_string(), m.replacen("begin -->", "end -->", 1))
+            }
+        };
         match self {
-            MarkerError::Missing(m) => write!(f, "no line `{m}`: {how}"),
-            MarkerError::Repeated(m, n) => write!(f, "{n} lines `{m}`, one expected: {how}"),
-            MarkerError::OutOfOrder => write!(f, "the line `{END}` comes before `{BEGIN}`: {how}"),
+            MarkerError::Missing(m) => {
+                let (b, e) = pair(m);
+                write!(f, "no line `{m}`: {}", how(&b, &e))
+            }
+            MarkerError::Repeated(m, n) => {
+                let (b, e) = pair(m);
+                write!(f, "{n} lines `{m}`, one expected: {}", how(&b, &e))
+            }
+            MarkerError::OutOfOrder(m) => write!(
+                f,
+                "the line `{}` comes before `{}`: {}",
+                m.end,
+                m.begin,
+                how(&m.begin, &m.end)
+            ),
             MarkerError::InGenerated => write!(f, "the generated text holds a marker line"),
         }
     }
@@ -79,47 +134,60 @@ fn marker_lines(text: &str, marker: &str) -> Vec<Range<usize>> {
 }
 
 /// The one line that is `marker` in `page`.
-fn one_marker(page: &str, marker: &'static str) -> Result<Range<usize>, MarkerError> {
+fn one_marker(page: &str, marker: &str) -> Result<Range<usize>, MarkerError> {
     let mut lines = marker_lines(page, marker);
     match lines.len() {
-        0 => Err(MarkerError::Missing(marker)),
+        0 => Err(MarkerError::Missing(marker.into())),
         1 => Ok(lines.remove(0)),
-        n => Err(MarkerError::Repeated(marker, n)),
+        n => Err(MarkerError::Repeated(marker.into(), n)),
     }
 }
 
-/// The generated part of `page`: from just after the [`BEGIN`] line to the start of the
-/// [`END`] line.
-fn generated_span(page: &str) -> Result<Range<usize>, MarkerError> {
-    let begin = one_marker(page, BEGIN)?;
-    let end = one_marker(page, END)?;
+/// The generated part of `page`: from just after the opening line to the start of the
+/// closing line.
+fn generated_span(page: &str, markers: &Markers) -> Result<Range<usize>, MarkerError> {
+    let begin = one_marker(page, &markers.begin)?;
+    let end = one_marker(page, &markers.end)?;
     if end.start < begin.end {
-        return Err(MarkerError::OutOfOrder);
+        return Err(MarkerError::OutOfOrder(markers.clone()));
     }
     Ok(begin.end..end.start)
 }
 
-/// `page` with its generated part replaced by `generated`, every byte outside the markers
-/// unchanged. Between the markers goes a blank line, `generated` without its leading and
-/// trailing newlines, and a blank line, so the same `generated` always gives the same page.
-pub fn splice(page: &str, generated: &str) -> Result<String, MarkerError> {
-    if !marker_lines(generated, BEGIN).is_empty() || !marker_lines(generated, END).is_empty() {
+/// Whether `text` holds a line that opens or closes any generated part.
+fn holds_a_marker_line(text: &str) -> bool {
+    text.split_inclusive('\n').any(|line| {
+        let line = line.trim_end_matches('\n').trim_end_matches('\r');
+        line.starts_with("<!-- generated: ")
+            && (line.ends_with("begin -->") || line.ends_with("end -->"))
+    })
+}
+
+/// `page` with its generated part (between `markers`) replaced by `generated`, every byte
+/// outside the markers unchanged. Between the markers goes a blank line, `generated` without
+/// its leading and trailing newlines, and a blank line, so the same `generated` always gives
+/// the same page. A generated text may not hold any part's marker line.
+pub fn splice(page: &str, markers: &Markers, generated: &str) -> Result<String, MarkerError> {
+    if holds_a_marker_line(generated) {
         return Err(MarkerError::InGenerated);
     }
-    let span = generated_span(page)?;
+    let span = generated_span(page, markers)?;
     let body = generated.trim_matches('\n');
     Ok(format!("{}\n{body}\n\n{}", &page[..span.start], &page[span.end..]))
 }
 
 /// A page made from nothing: a title, a note on the markers, and `generated` between them.
-pub fn new_page(generated: &str) -> Result<String, MarkerError> {
-    splice(&format!("{NEW_PAGE_HEAD}\n{BEGIN}\n{END}\n"), generated)
+pub fn new_page(markers: &Markers, generated: &str) -> Result<String, MarkerError> {
+    let Markers { begin, end } = markers;
+    splice(&format!("{NEW_PAGE_HEAD}\n{begin}\n{end}\n"), markers, generated)
 }
 
 /// Errors unless the page at `path` has its generated part marked, or does not exist yet.
-pub fn check(path: &Path) -> anyhow::Result<()> {
+pub fn check(path: &Path, markers: &Markers) -> anyhow::Result<()> {
     match std::fs::read_to_string(path) {
-        Ok(page) => generated_span(&page).map(drop).with_context(|| format!("{}", path.display())),
+        Ok(page) => {
+            generated_span(&page, markers).map(drop).with_context(|| format!("{}", path.display()))
+        }
         Err(e) if e.kind() == ErrorKind::NotFound => Ok(()),
         Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
     }
@@ -128,10 +196,10 @@ pub fn check(path: &Path) -> anyhow::Result<()> {
 /// Writes `generated` into the page at `path` (see [`splice`]), or creates the page if there
 /// is none. The new page goes to a file beside it first and then replaces it, so an
 /// interrupted write leaves the old page whole.
-pub fn write(path: &Path, generated: &str) -> anyhow::Result<()> {
+pub fn write(path: &Path, markers: &Markers, generated: &str) -> anyhow::Result<()> {
     let page = match std::fs::read_to_string(path) {
-        Ok(page) => splice(&page, generated),
-        Err(e) if e.kind() == ErrorKind::NotFound => new_page(generated),
+        Ok(page) => splice(&page, markers, generated),
+        Err(e) if e.kind() == ErrorKind::NotFound => new_page(markers, generated),
         Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
     }
     .with_context(|| format!("{}", path.display()))?;
@@ -151,14 +219,16 @@ mod tests {
         ## Shipped configs\n\n| a | b |\n\n## Discussion\n\nTrailing text without a newline";
 
     fn outside(page: &str) -> (&str, &str) {
-        let span = generated_span(page).expect("marked");
+        let span = generated_span(page, &Markers::default()).expect("marked");
         (&page[..span.start], &page[span.end..])
     }
 
     #[test]
     fn writing_twice_gives_the_same_page() {
-        let once = splice(PAGE, "| t | m |\n|---|---|\n\n## Plots\n\n").expect("spliced");
-        let twice = splice(&once, "| t | m |\n|---|---|\n\n## Plots\n\n").expect("spliced");
+        let once = splice(PAGE, &Markers::default(), "| t | m |\n|---|---|\n\n## Plots\n\n")
+            .expect("spliced");
+        let twice = splice(&once, &Markers::default(), "| t | m |\n|---|---|\n\n## Plots\n\n")
+            .expect("spliced");
         assert_eq!(once, twice);
         assert!(once.contains("<!-- generated: begin -->\n\n| t | m |"), "{once}");
         assert!(once.contains("## Plots\n\n<!-- generated: end -->\n"), "{once}");
@@ -169,7 +239,7 @@ mod tests {
     fn hand_written_text_around_the_generated_part_survives_byte_for_byte() {
         let (above, below) = outside(PAGE);
         for generated in ["new table\n", "", "\n\n\nlonger\n\ngenerated\ntext\n\n\n"] {
-            let page = splice(PAGE, generated).expect("spliced");
+            let page = splice(PAGE, &Markers::default(), generated).expect("spliced");
             assert_eq!(outside(&page), (above, below), "{page:?}");
             assert!(page.starts_with("# Title\r\n\r\nIntro naming"));
             assert!(page.ends_with("## Discussion\n\nTrailing text without a newline"));
@@ -179,40 +249,59 @@ mod tests {
     #[test]
     fn a_page_without_its_markers_in_order_is_an_error() {
         let cases = [
-            ("# Results\n\n| table |\n\n## Discussion\n", MarkerError::Missing(BEGIN)),
-            ("intro\n<!-- generated: begin -->\ntable\n", MarkerError::Missing(END)),
+            ("# Results\n\n| table |\n\n## Discussion\n", MarkerError::Missing(BEGIN.into())),
+            ("intro\n<!-- generated: begin -->\ntable\n", MarkerError::Missing(END.into())),
             (
                 "<!-- generated: begin -->\n<!-- generated: end -->\n<!-- generated: begin -->\n",
-                MarkerError::Repeated(BEGIN, 2),
+                MarkerError::Repeated(BEGIN.into(), 2),
             ),
             (
                 "<!-- generated: end -->\ntable\n<!-- generated: begin -->\n",
-                MarkerError::OutOfOrder,
+                MarkerError::OutOfOrder(Markers::default()),
             ),
             (
                 "text `<!-- generated: begin -->` <!-- generated: end -->\n",
-                MarkerError::Missing(BEGIN),
+                MarkerError::Missing(BEGIN.into()),
             ),
         ];
         for (page, want) in cases {
-            assert_eq!(splice(page, "table\n"), Err(want), "{page:?}");
+            assert_eq!(splice(page, &Markers::default(), "table\n"), Err(want), "{page:?}");
         }
-        let message = MarkerError::Missing(BEGIN).to_string();
+        let message = MarkerError::Missing(BEGIN.into()).to_string();
         assert!(message.contains(BEGIN) && message.contains(END), "{message}");
+        let message = MarkerError::Missing(Markers::section("figure3").end).to_string();
+        assert!(message.contains("`<!-- generated: figure3 begin -->`"), "{message}");
+    }
+
+    #[test]
+    fn each_section_of_a_page_is_replaced_alone() {
+        let page = "# R\n<!-- generated: begin -->\nfig 1\n<!-- generated: end -->\n\
+            ## Figure 3\n<!-- generated: figure3 begin -->\nold 3\n<!-- generated: figure3 end -->\n\
+            By hand.\n<!-- generated: figure4 begin -->\nold 4\n<!-- generated: figure4 end -->\n";
+        let three = Markers::section("figure3");
+        let once = splice(page, &three, "new 3\n").expect("spliced");
+        assert_eq!(once, page.replace("\nold 3\n", "\n\nnew 3\n\n"));
+        let both = splice(&once, &Markers::for_section(None), "new 1").expect("spliced");
+        assert!(both.contains("new 3") && both.contains("new 1") && both.contains("old 4"));
+        let e = splice(page, &Markers::section("figure5"), "x").expect_err("no such part");
+        assert_eq!(e, MarkerError::Missing("<!-- generated: figure5 begin -->".into()));
+        let e = splice(page, &three, "<!-- generated: figure4 end -->\n").expect_err("marker");
+        assert_eq!(e, MarkerError::InGenerated);
     }
 
     #[test]
     fn generated_text_holding_a_marker_line_is_refused() {
         let generated = format!("note\n{END}\nmore\n");
-        assert_eq!(splice(PAGE, &generated), Err(MarkerError::InGenerated));
-        assert!(splice(PAGE, &format!("inline {END} is fine\n")).is_ok());
+        assert_eq!(splice(PAGE, &Markers::default(), &generated), Err(MarkerError::InGenerated));
+        assert!(splice(PAGE, &Markers::default(), &format!("inline {END} is fine\n")).is_ok());
     }
 
     #[test]
     fn the_shipped_results_page_keeps_its_hand_written_sections_outside_the_generated_part() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/RESULTS.md");
         let page = std::fs::read_to_string(&path).expect("docs/RESULTS.md");
-        let span = generated_span(&page).expect("docs/RESULTS.md has its markers");
+        let span =
+            generated_span(&page, &Markers::default()).expect("docs/RESULTS.md has its markers");
         let inside = &page[span.clone()];
         assert!(inside.contains("| task | method | success |"), "the table is generated");
         for heading in ["## Shipped configs\n", "## Discussion\n"] {
@@ -220,7 +309,7 @@ mod tests {
             assert!(!inside.contains(heading), "{heading:?} is not in the generated part");
         }
         // In the form `splice` writes, so a regeneration changes nothing outside the markers.
-        assert_eq!(splice(&page, inside).expect("spliced"), page);
+        assert_eq!(splice(&page, &Markers::default(), inside).expect("spliced"), page);
     }
 
     #[test]
@@ -230,24 +319,24 @@ mod tests {
         std::fs::create_dir_all(&dir).expect("scratch dir");
         let path = dir.join("RESULTS.md");
         let _ = std::fs::remove_file(&path);
-        check(&path).expect("a missing page is fine");
-        write(&path, "first table\n").expect("created");
+        check(&path, &Markers::default()).expect("a missing page is fine");
+        write(&path, &Markers::default(), "first table\n").expect("created");
         let created = std::fs::read_to_string(&path).expect("written");
         assert!(created.starts_with(NEW_PAGE_HEAD), "{created}");
         assert!(created.ends_with(&format!("{BEGIN}\n\nfirst table\n\n{END}\n")), "{created}");
-        check(&path).expect("the created page is marked");
+        check(&path, &Markers::default()).expect("the created page is marked");
 
         let edited = format!("{created}\n## Discussion\n\nBy hand.\n");
         std::fs::write(&path, &edited).expect("edited");
-        write(&path, "second table\n").expect("rewritten");
+        write(&path, &Markers::default(), "second table\n").expect("rewritten");
         let rewritten = std::fs::read_to_string(&path).expect("written");
         assert_eq!(rewritten, edited.replace("first table", "second table"));
         assert!(!dir.join("RESULTS.md.new").exists(), "the staging file is renamed away");
 
         let unmarked = "# Results\n\nBy hand only.\n";
         std::fs::write(&path, unmarked).expect("unmarked");
-        assert!(check(&path).is_err());
-        let e = write(&path, "table\n").expect_err("no markers");
+        assert!(check(&path, &Markers::default()).is_err());
+        let e = write(&path, &Markers::default(), "table\n").expect_err("no markers");
         assert!(format!("{e:#}").contains(BEGIN), "{e:#}");
         assert_eq!(std::fs::read_to_string(&path).expect("kept"), unmarked);
         std::fs::remove_dir_all(&dir).expect("cleaned up");

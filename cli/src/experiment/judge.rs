@@ -5,6 +5,7 @@ use cgps_coordinator::RunConfig;
 use cgps_core::cgps::{IterationRecord, policy_rollout};
 use cgps_core::policy::GaussianMlpPolicy;
 use cgps_core::problem::{Problem, Split};
+use cgps_core::verdict::Verdict;
 
 use super::run::Run;
 
@@ -27,6 +28,8 @@ pub struct Judgement {
     pub iterations_to_success: Option<u64>,
     /// One line per condition and criterion that failed.
     pub notes: Vec<String>,
+    /// The task's own test on every training and held-out condition (`cgps eval`'s table).
+    pub verdict: Verdict,
 }
 
 impl Outcome {
@@ -94,6 +97,8 @@ pub fn judge(
             }
         }
     }
+    let q_costs = last.map(|r| r.cost_q.clone()).unwrap_or_default();
+    let verdict = task.verdict(policy, records.len() as u64, &q_costs);
     let n = task.num_conditions(Split::Train).max(1) as f64;
     let within =
         |r: &IterationRecord| r.cost_policy.iter().zip(&r.cost_q).all(|(p, q)| *p <= 1.10 * q);
@@ -101,5 +106,5 @@ pub fn judge(
         .then(|| records.iter().rposition(|r| !within(r)).map_or(0, |k| k + 1))
         .filter(|&k| k < records.len())
         .map(|k| records[k].iteration + 1);
-    Ok(Judgement { success, final_cost: total / n, iterations_to_success, notes })
+    Ok(Judgement { success, final_cost: total / n, iterations_to_success, notes, verdict })
 }

@@ -30,6 +30,8 @@ pub fn parse_method(s: &str) -> Result<Algorithm, String> {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SpecFile {
+    #[serde(default)]
+    section: Option<String>,
     max_cost: f64,
     methods: Vec<String>,
     task: Vec<TaskFile>,
@@ -45,6 +47,11 @@ struct TaskFile {
 /// A checked spec.
 #[derive(Debug)]
 pub struct Spec {
+    /// The experiment's own part of a results page that holds several (its markers are
+    /// `<!-- generated: SECTION begin -->` and `... end -->`). Such an experiment is about
+    /// generalization: its page gives every method's task test on every training and held-out
+    /// condition. None: the page's one generated part, in Figure 1's form.
+    pub section: Option<String>,
     /// Plots clamp costs above this (a policy that fell or diverged); finite and > 0.
     pub max_cost: f64,
     /// The methods to compare, in the spec's order (the table's and the plots' order).
@@ -74,6 +81,11 @@ impl Spec {
     /// Parses and checks a spec's text; its tasks' configs are relative to `base`.
     fn parse(text: &str, base: &Path) -> anyhow::Result<Self> {
         let file: SpecFile = toml::from_str(text)?;
+        if let Some(s) = &file.section
+            && !(!s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'))
+        {
+            bail!("section must be letters, digits and '-', got {s:?}");
+        }
         if !(file.max_cost.is_finite() && file.max_cost > 0.0) {
             bail!("max_cost must be a finite value > 0");
         }
@@ -88,7 +100,7 @@ impl Spec {
             .into_iter()
             .map(|t| Task { name: t.name, config: base.join(t.config) })
             .collect();
-        Ok(Spec { max_cost: file.max_cost, methods, tasks })
+        Ok(Spec { section: file.section, max_cost: file.max_cost, methods, tasks })
     }
 }
 
@@ -107,6 +119,15 @@ mod tests {
         assert_eq!(spec.tasks.len(), 1);
         assert_eq!(spec.tasks[0].name, "swimmer-5");
         assert_eq!(spec.tasks[0].config, Path::new("configs/swimmer-5.toml"));
+        assert_eq!(spec.section, None);
+        let spec =
+            Spec::parse(&format!("section = \"figure3\"\n{SPEC}"), Path::new(".")).expect("");
+        assert_eq!(spec.section.as_deref(), Some("figure3"));
+        for bad in ["", "a b", "x-->"] {
+            let e =
+                Spec::parse(&format!("section = {bad:?}\n{SPEC}"), Path::new(".")).expect_err(bad);
+            assert!(e.to_string().contains("section"), "{e}");
+        }
     }
 
     #[test]

@@ -19,9 +19,12 @@ pub struct DemoRollout {
 }
 
 /// Rolls out the task's SIMBICON controller for `horizon` steps on condition `i` of `split`,
-/// from the mean of p(x_1).
+/// from the mean of p(x_1), on the condition's ground with no push: the demonstration is a
+/// walk, and a pushed condition's initialization tracks that walk through the push (the
+/// paper's "tracking a walking demonstration with DDP"), rather than whatever the controller
+/// does when pushed.
 pub fn demo_rollout(task: &Task, split: Split, i: usize, horizon: usize) -> Result<DemoRollout> {
-    let dynamics = task.dynamics(split, i)?;
+    let dynamics = task.dynamics(split, i)?.without_push();
     let mut controller =
         Simbicon::new(task.spec().demo.clone(), task.model().clone(), dynamics.terrain().clone())?;
     let mut x = vec![task.initial(split, i)?.mean().clone()];
