@@ -82,7 +82,7 @@ impl Spec {
     fn parse(text: &str, base: &Path) -> anyhow::Result<Self> {
         let file: SpecFile = toml::from_str(text)?;
         if let Some(s) = &file.section
-            && !(!s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'))
+            && (s.is_empty() || !s.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'))
         {
             bail!("section must be letters, digits and '-', got {s:?}");
         }
