@@ -2,8 +2,9 @@
 //! the field by its path (`cgps.duals.eta`, `task.horizon`).
 
 use cgps_core::CoreError;
+use cgps_core::cgps::Algorithm;
 use cgps_core::cgps::CgpsConfig;
-use cgps_proto::limits::{MAX_DIM, MAX_JOB_ITERATIONS};
+use cgps_proto::limits::{MAX_DIM, MAX_JOB_ITERATIONS, MAX_JOB_MESSAGE_BYTES};
 use cgps_sim::TaskSpec;
 use serde::{Deserialize, Serialize};
 
@@ -150,7 +151,63 @@ impl RunConfig {
                 ));
             }
         }
+        self.check_job_bytes()
+    }
+
+    /// The size of the largest job result the run will send (`job_result_bytes`) against the
+    /// message limit both ends enforce: refused at submit, naming the count that makes it big,
+    /// rather than when the first result comes back.
+    fn check_job_bytes(&self) -> Result<(), ConfigError> {
+        let (name, rollouts) = self.rollouts_per_job();
+        let bytes = self.job_result_bytes();
+        if bytes > MAX_JOB_MESSAGE_BYTES {
+            return Err(ConfigError::new(
+                format!("config.cgps.{name}"),
+                format!(
+                    "a job result would carry about {} MiB ({rollouts} rollouts of {} steps), \
+                     above the {} MiB limit of one job message; lower it or the horizon",
+                    bytes >> 20,
+                    self.task.horizon(),
+                    MAX_JOB_MESSAGE_BYTES >> 20
+                ),
+            ));
+        }
         Ok(())
+    }
+
+    /// The most rollouts one job of this run's method returns, and the setting that asks for
+    /// them: each condition's share of cost-weighted regression's rollouts, DAGGER's or ISGPS's
+    /// rollouts with the samples, or the samples alone.
+    fn rollouts_per_job(&self) -> (&'static str, usize) {
+        let c = &self.cgps;
+        let samples = c.samples_per_condition;
+        match c.algorithm {
+            Algorithm::CostWeightedRegression => (
+                "baselines.cwr_rollouts",
+                c.baselines.cwr_rollouts.div_ceil(self.task.train.len().max(1)),
+            ),
+            Algorithm::Dagger => {
+                ("baselines.dagger_rollouts", c.baselines.dagger_rollouts + samples)
+            }
+            Algorithm::Isgps | Algorithm::IsgpsAdapted => (
+                "isgps.guiding_samples",
+                c.isgps.guiding_samples + c.isgps.policy_samples + samples,
+            ),
+            _ => ("samples_per_condition", samples),
+        }
+    }
+
+    /// An upper estimate of the largest job result, bytes: the new q_i (T × (n + m + nm + m² +
+    /// n²) doubles) and every rollout's states, actions and costs (T × (n + m + 1) doubles
+    /// each), with 10% for the wire's framing and field tags.
+    pub fn job_result_bytes(&self) -> usize {
+        let model = self.task.robot.as_robot().model();
+        let features = if self.task.gait_features { cgps_sim::dynamics::GAIT_FEATURES } else { 0 };
+        let (n, m) = (model.state_dim() + features, model.action_dim());
+        let t = self.task.horizon();
+        let q = t * (n + m + n * m + m * m + n * n);
+        let rollouts = self.rollouts_per_job().1 * t * (n + m + 1);
+        (q + rollouts) * 8 * 11 / 10
     }
 
     /// The config with every default filled in, as TOML (what `config.toml` of a run holds).
@@ -175,5 +232,28 @@ impl RunConfig {
     pub fn task_spec_json(&self) -> String {
         // String keys and plain values only: serializing cannot fail.
         serde_json::to_string(&self.task).expect("a task spec serializes to JSON")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const WALKER: &str = "[task]\nhorizon = 500\n[task.robot]\nkind = \"walker\"\n\
+        [cgps]\nalgorithm = \"cost_weighted_regression\"\n[cgps.policy]\nhidden = [50]\n";
+
+    #[test]
+    fn a_result_too_large_for_one_message_is_refused_at_submit_naming_its_count() {
+        // One condition takes all 1000 rollouts: 1000 × 500 steps × 25 doubles, about 100 MB.
+        let config = RunConfig::parse(WALKER).expect("fits");
+        let bytes = config.job_result_bytes();
+        assert!((100 << 20..120 << 20).contains(&bytes), "{bytes}");
+        let big = format!("{WALKER}[cgps.baselines]\ncwr_rollouts = 3000\n");
+        let e = RunConfig::parse(&big).expect_err("about 330 MB");
+        assert_eq!(e.field, "config.cgps.baselines.cwr_rollouts", "{e}");
+        assert!(e.reason.contains("above the 256 MiB limit"), "{e}");
+        // Spread over three conditions, the same rollouts fit.
+        let three = big.replace("[cgps]", "[[task.train]]\n[[task.train]]\n[[task.train]]\n[cgps]");
+        RunConfig::parse(&three).expect("a third of them per job");
     }
 }

@@ -8,9 +8,11 @@ pub const PROTOCOL_VERSION: u32 = 1;
 ///
 /// A job carries q_i, T × (n + m + nm + m² + n²) doubles, plus the policy; a result carries the
 /// new q_i and T × N × n sample doubles. For the walker (n = 18, m = 6) that is 492 doubles per
-/// step, so T = 1000 steps is 3.9 MB for q_i, and N = 50 samples add 7.2 MB. 64 MiB leaves room
-/// for longer horizons without letting a garbage length allocate gigabytes.
-pub const MAX_JOB_MESSAGE_BYTES: usize = 64 << 20;
+/// step, so T = 1000 steps is 3.9 MB for q_i, and N = 50 samples add 7.2 MB. The limit leaves room
+/// for longer horizons; cost-weighted regression's 1000 rollouts of the walker's 500 steps on
+/// one condition are about 100 MB. 256 MiB holds that without letting a garbage length
+/// allocate gigabytes, and a run whose jobs would need more is refused at submit.
+pub const MAX_JOB_MESSAGE_BYTES: usize = 256 << 20;
 
 /// The largest client request the coordinator accepts (configs are a few kilobytes) and the
 /// largest response a client accepts (policies, event batches).

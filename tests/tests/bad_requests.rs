@@ -229,6 +229,14 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
         "config.cgps.samples_per_condition",
     )
     .await;
+    // Under every count limit, but a result that no job message can carry.
+    expect_field(
+        &mut c,
+        "results too large for one message",
+        with("samples_per_condition = 4", "samples_per_condition = 90000"),
+        "config.cgps.samples_per_condition",
+    )
+    .await;
     expect_field(
         &mut c,
         "too many inner iterations",
