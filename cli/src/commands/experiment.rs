@@ -56,6 +56,10 @@ pub struct Args {
     /// Exit non-zero unless CGPS succeeds on every task (the experiment's own check).
     #[arg(long)]
     pub check: bool,
+    /// Train nothing: write the page from the finished runs already in --out, listing every
+    /// task × method without one as not run.
+    #[arg(long)]
+    pub no_train: bool,
 }
 
 /// Runs the grid and writes the results.
@@ -79,14 +83,21 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
             spec.methods.iter().filter(|m| args.methods.is_empty() || args.methods.contains(m))
         {
             let dir = run::method_dir(&args.out, &task.name, method);
-            let run = run::train_or_resume(&config_text, method, &dir, &task.name, args.workers)?;
+            let run = run::train_or_resume(
+                &config_text,
+                method,
+                &dir,
+                &task.name,
+                args.workers,
+                !args.no_train,
+            )?;
             let outcome = judge::outcome(run)?;
             if method == Algorithm::Cgps {
                 cgps_ok &= outcome.succeeded();
             }
             outcomes.push(outcome);
         }
-        let runs: Vec<&Run> = outcomes.iter().map(|o| &o.run).collect();
+        let runs: Vec<&Run> = outcomes.iter().map(|o| &o.run).filter(|r| !r.not_run).collect();
         std::fs::write(
             results_dir.join(plot_name(&task.name)),
             figure(&task.name, &runs, spec.max_cost),
@@ -131,6 +142,9 @@ fn command_line(args: &Args) -> String {
     }
     for m in &args.methods {
         line.push_str(&format!(" --method {}", m.name()));
+    }
+    if args.no_train {
+        line.push_str(" --no-train");
     }
     line
 }

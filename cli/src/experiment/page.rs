@@ -67,6 +67,7 @@ fn table_row(task: &str, o: &Outcome) -> String {
             format!("{:.4}", j.final_cost),
             j.iterations_to_success.map_or("—".into(), |k| k.to_string()),
         ),
+        None if o.run.not_run => ("not run", "—".into(), "—".into()),
         None => ("no (no policy)", "—".into(), "—".into()),
     };
     let run = &o.run;
@@ -137,8 +138,12 @@ fn generalization_row(task: &str, o: &Outcome) -> String {
             };
             (count(Split::Train), count(Split::Test), cost(Split::Train), cost(Split::Test))
         }
+        None if o.run.not_run => ("not run".into(), "not run".into(), "—".into(), "—".into()),
         None => ("no policy".into(), "no policy".into(), "—".into(), "—".into()),
     };
+    if run.not_run {
+        return format!("| {task} | {} | {train} | {test} | — | — | — | — |\n", run.method.name());
+    }
     format!(
         "| {task} | {} | {train} | {test} | {train_cost} | {test_cost} | {} | {:.0} s{} |\n",
         run.method.name(),
@@ -172,7 +177,8 @@ fn generalization_section(task: &TaskResults) -> String {
     for o in &task.outcomes {
         let method = o.run.method.name();
         let Some(j) = &o.judgement else {
-            md.push_str(&format!("| {method} | — | the run left no policy | — | — | no |\n"));
+            let why = if o.run.not_run { "not run" } else { "the run left no policy" };
+            md.push_str(&format!("| {method} | — | {why} | — | — | no |\n"));
             continue;
         };
         for c in &j.verdict.conditions {
@@ -285,6 +291,7 @@ mod tests {
             records: Vec::new(),
             seconds: 12.4,
             trained,
+            not_run: false,
         };
         Outcome { run, judgement }
     }

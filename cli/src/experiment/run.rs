@@ -31,6 +31,8 @@ pub struct Run {
     pub seconds: f64,
     /// Whether it was trained now, rather than found finished.
     pub trained: bool,
+    /// Whether it was neither found finished nor trained (`cgps experiment --no-train`).
+    pub not_run: bool,
 }
 
 /// `OUT/TASK/METHOD`, the directory a task × method owns.
@@ -45,13 +47,15 @@ pub fn run_dir(method_dir: &Path) -> PathBuf {
 
 /// Trains `task` (its config's text) with `method` in `dir` unless `dir` already holds a
 /// finished run of the same config. A run that fails is reported and returned all the same:
-/// judging counts it as a failure.
+/// judging counts it as a failure. With `train` false nothing is trained: a run not found
+/// finished is returned as not run.
 pub fn train_or_resume(
     config_text: &str,
     method: Algorithm,
     dir: &Path,
     task: &str,
     workers: usize,
+    train: bool,
 ) -> anyhow::Result<Run> {
     let (config_toml, config) = method_config(config_text, method, task)?;
     std::fs::create_dir_all(dir)?;
@@ -63,6 +67,19 @@ pub fn train_or_resume(
         .ok()
         .and_then(|s| s.trim().parse().ok())
         .unwrap_or(0.0);
+    if !finished && !train {
+        println!("== {task} / {}: no finished run, not trained (--no-train)", method.name());
+        let records = Vec::new();
+        return Ok(Run {
+            method,
+            config,
+            run_dir,
+            records,
+            seconds,
+            trained: false,
+            not_run: true,
+        });
+    }
     if !finished {
         std::fs::write(&input, &config_toml)?;
         if run_dir.exists() {
@@ -70,7 +87,7 @@ pub fn train_or_resume(
         }
         println!("== {task} / {}: training", method.name());
         let start = Instant::now();
-        let status = train(&input, &run_dir, workers, &format!("{task}/{}", method.name()))?;
+        let status = train_child(&input, &run_dir, workers, &format!("{task}/{}", method.name()))?;
         seconds = start.elapsed().as_secs_f64();
         std::fs::write(dir.join("seconds"), format!("{seconds}\n"))?;
         if !status {
@@ -80,7 +97,7 @@ pub fn train_or_resume(
         println!("== {task} / {}: finished run found, not retrained", method.name());
     }
     let records = read_records(&run_dir.join("events.jsonl"))?;
-    Ok(Run { method, config, run_dir, records, seconds, trained: !finished })
+    Ok(Run { method, config, run_dir, records, seconds, trained: !finished, not_run: false })
 }
 
 /// The task's config with `cgps.algorithm` set to `method`: its TOML (what `input.toml`
@@ -101,7 +118,7 @@ fn method_config(
 
 /// Runs `cgps train` as a child process, forwarding its lines with a prefix; whether it
 /// exited successfully.
-fn train(config: &Path, out: &Path, workers: usize, label: &str) -> anyhow::Result<bool> {
+fn train_child(config: &Path, out: &Path, workers: usize, label: &str) -> anyhow::Result<bool> {
     let exe = std::env::current_exe().context("locating the cgps binary")?;
     let mut child = Command::new(exe)
         .arg("train")
