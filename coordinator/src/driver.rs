@@ -29,6 +29,8 @@ pub struct DriverContext {
     pub metrics: Arc<Metrics>,
     /// Runs that may be pending or running at once.
     pub max_active_runs: usize,
+    /// The memory all pending and running runs may hold together, by their estimates.
+    pub memory_budget_bytes: usize,
 }
 
 async fn blocking<T: Send + 'static>(

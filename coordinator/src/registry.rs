@@ -24,6 +24,24 @@ pub enum SubmitError {
     /// As many runs as the coordinator allows are pending or running.
     #[error("{0} runs are pending or running, the most this coordinator takes at once")]
     Full(usize),
+    /// The run alone needs more memory than the coordinator's budget for all runs.
+    #[error(
+        "the run would hold about {} MiB at its peak (RunConfig::memory_bytes), more than \
+         this coordinator's budget of {} MiB for all runs; lower the horizon, the conditions \
+         or the samples",
+        .0 >> 20,
+        .1 >> 20
+    )]
+    TooLarge(usize, usize),
+    /// The run would fit the budget, but not beside the runs already pending or running.
+    #[error(
+        "the run would hold about {} MiB at its peak; the runs pending or running hold about \
+         {} MiB of this coordinator's {} MiB budget",
+        .0 >> 20,
+        .1 >> 20,
+        .2 >> 20
+    )]
+    OverBudget(usize, usize, usize),
 }
 
 /// All runs.
@@ -109,9 +127,18 @@ impl RunRegistry {
                     Err(SubmitError::Conflict(run_id))
                 };
             }
-            let active = runs.values().filter(|r| !r.state().is_terminal()).count();
-            if active >= self.ctx.max_active_runs {
-                return Err(SubmitError::Full(active));
+            // A run that can never fit is a bad request, whatever else is running.
+            let (need, budget) = (handle.config.memory_bytes(), self.ctx.memory_budget_bytes);
+            if need > budget {
+                return Err(SubmitError::TooLarge(need, budget));
+            }
+            let active: Vec<_> = runs.values().filter(|r| !r.state().is_terminal()).collect();
+            if active.len() >= self.ctx.max_active_runs {
+                return Err(SubmitError::Full(active.len()));
+            }
+            let held: usize = active.iter().map(|r| r.config.memory_bytes()).sum();
+            if held + need > budget {
+                return Err(SubmitError::OverBudget(need, held, budget));
             }
             runs.insert(run_id.clone(), handle.clone());
         }

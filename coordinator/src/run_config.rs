@@ -197,6 +197,20 @@ impl RunConfig {
         }
     }
 
+    /// An estimate of the memory the coordinator holds for this run at its peak, bytes: per
+    /// training condition, q_i three times (the run's state, the job being encoded, the result
+    /// being decoded) and the largest job result's rollouts twice (decoded, and gathered for
+    /// the policy fit). docs/service.md ("Admission") has the reasoning; a test measures it.
+    pub fn memory_bytes(&self) -> usize {
+        let model = self.task.robot.as_robot().model();
+        let features = if self.task.gait_features { cgps_sim::dynamics::GAIT_FEATURES } else { 0 };
+        let (n, m) = (model.state_dim() + features, model.action_dim());
+        let t = self.task.horizon();
+        let q = t * (n + m + n * m + m * m + n * n) * 8;
+        let rollouts = self.rollouts_per_job().1 * t * (n + m + 1) * 8;
+        self.task.train.len() * (3 * q + 2 * rollouts)
+    }
+
     /// An upper estimate of the largest job result, bytes: the new q_i (T × (n + m + nm + m² +
     /// n²) doubles) and every rollout's states, actions and costs (T × (n + m + 1) doubles
     /// each), with 10% for the wire's framing and field tags.

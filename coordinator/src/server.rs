@@ -56,6 +56,7 @@ pub async fn run_coordinator(
         data_dir: settings.data_dir.clone(),
         metrics: metrics.clone(),
         max_active_runs: settings.max_active_runs.max(1),
+        memory_budget_bytes: settings.memory_budget_bytes,
     });
     let runs = RunRegistry::new(ctx);
     let resumed = runs.resume_all();

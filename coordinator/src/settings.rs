@@ -25,6 +25,10 @@ pub struct CoordinatorSettings {
     /// Runs that may be pending or running at once (default 16); a submission past it is
     /// `RESOURCE_EXHAUSTED`, so that one client cannot queue unbounded work.
     pub max_active_runs: usize,
+    /// The memory all pending and running runs may hold together, by their estimates
+    /// (`RunConfig::memory_bytes`; default 8 GiB). A run that alone needs more is
+    /// `INVALID_ARGUMENT`; one that does not fit beside the active runs, `RESOURCE_EXHAUSTED`.
+    pub memory_budget_bytes: usize,
 }
 
 impl Default for CoordinatorSettings {
@@ -38,6 +42,7 @@ impl Default for CoordinatorSettings {
             heartbeat_timeout: Duration::from_secs(10),
             max_attempts: 8,
             max_active_runs: 16,
+            memory_budget_bytes: 8 << 30,
         }
     }
 }

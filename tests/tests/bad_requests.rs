@@ -229,6 +229,14 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
         "config.cgps.samples_per_condition",
     )
     .await;
+    // A run that alone needs more memory than the coordinator's budget for all runs (8 GiB):
+    // 30 conditions of 100000 steps hold about 10 GiB of trajectory distributions.
+    let many = format!(
+        "{}{}",
+        with("horizon = 30", "horizon = 100000"),
+        "\n[[task.train]]\ninitial = { seed = 9 }\n".repeat(28)
+    );
+    expect_field(&mut c, "more memory than the budget", many, "config.task.horizon").await;
     // Under every count limit, but a result that no job message can carry.
     expect_field(
         &mut c,
@@ -324,4 +332,47 @@ async fn bad_requests_get_the_right_status_and_disturb_nothing() {
         Some(6.0),
         "3 iterations x 2 conditions of the good run"
     );
+}
+
+/// Runs that fit the memory budget alone but not together: the second is refused with
+/// `RESOURCE_EXHAUSTED` while the first is active, and the message says how much each needs.
+#[tokio::test(flavor = "multi_thread")]
+async fn runs_over_the_memory_budget_together_are_resource_exhausted() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let text = config("swimmer-slow.toml");
+    let need = cgps_coordinator::RunConfig::parse(&text).expect("parses").memory_bytes();
+    let budget = format!("{}", 1.5 * need as f64 / (1u64 << 30) as f64);
+    let coordinator = Coordinator::start(
+        dir.path(),
+        &dir.path().join("data"),
+        free_port(),
+        &["--memory-budget-gib", &budget],
+        &[],
+    );
+    let mut c = clients::coordinator(&coordinator.url, None);
+    submit(&mut c, "first", &text).await;
+    let second = c
+        .submit_run(pb::SubmitRunRequest { run_id: "second".into(), config_toml: text.clone() })
+        .await
+        .expect_err("over the budget beside the first");
+    assert_eq!(second.code(), Code::ResourceExhausted, "{second:?}");
+    assert!(second.message().contains("budget"), "{second:?}");
+    let cancel = c.cancel_run(pb::CancelRunRequest { run_id: "first".into() }).await;
+    cancel.expect("cancelled");
+    // Once the first has ended, the same run fits.
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        let again = c
+            .submit_run(pb::SubmitRunRequest { run_id: "second".into(), config_toml: text.clone() })
+            .await;
+        match again {
+            Ok(_) => break,
+            Err(s)
+                if s.code() == Code::ResourceExhausted && std::time::Instant::now() < deadline =>
+            {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            Err(s) => panic!("the second run should fit once the first ended: {s:?}"),
+        }
+    }
 }

@@ -56,6 +56,11 @@ pub struct Args {
     /// Runs that may be pending or running at once; past it, SubmitRun is RESOURCE_EXHAUSTED.
     #[arg(long, default_value_t = 16)]
     pub max_active_runs: usize,
+    /// The memory, GiB, that all pending and running runs may hold together, by the estimate
+    /// docs/service.md gives ("Admission"); a run that needs more alone is INVALID_ARGUMENT,
+    /// one that does not fit beside the others RESOURCE_EXHAUSTED.
+    #[arg(long, default_value_t = 8.0)]
+    pub memory_budget_gib: f64,
 }
 
 fn seconds(flag: &str, v: f64) -> anyhow::Result<Duration> {
@@ -88,6 +93,14 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
         max_active_runs: {
             anyhow::ensure!(args.max_active_runs >= 1, "--max-active-runs must be at least 1");
             args.max_active_runs
+        },
+        memory_budget_bytes: {
+            let gib = args.memory_budget_gib;
+            anyhow::ensure!(
+                gib.is_finite() && gib > 0.0 && gib <= 1e6,
+                "--memory-budget-gib must be in (0, 1e6], got {gib}"
+            );
+            (gib * (1u64 << 30) as f64) as usize
         },
         ..CoordinatorSettings::default()
     };

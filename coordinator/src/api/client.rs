@@ -85,7 +85,12 @@ impl Coordinator for CoordinatorApi {
                 Err(Status::already_exists(format!("run {id} exists with a different config")))
             }
             Err(SubmitError::Storage(e)) => Err(Status::internal(e.to_string())),
-            Err(e @ SubmitError::Full(_)) => Err(Status::resource_exhausted(e.to_string())),
+            Err(e @ (SubmitError::Full(_) | SubmitError::OverBudget(..))) => {
+                Err(Status::resource_exhausted(e.to_string()))
+            }
+            Err(e @ SubmitError::TooLarge(..)) => {
+                Err(invalid_argument("config.task.horizon", &e.to_string()))
+            }
         }
     }
 
