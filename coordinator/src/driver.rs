@@ -100,33 +100,60 @@ async fn build_task(handle: &RunHandle) -> Result<Arc<Task>, CoordinatorError> {
 }
 
 /// Line 1 of Algorithm 1, as the task starts its runs ([`cgps_sim::start::start_run`]).
+///
+/// The start of a long run can take minutes of compute that does not look at the cancel
+/// signal, so the run stops waiting for it when cancelled: the run is cancelled at once and
+/// the start's work, left to finish on its own, is dropped. Each start has its own threads
+/// (as many as the machine's cores) rather than the process-wide pool, so that the operating
+/// system shares the cores between runs starting at once: a small run does not wait behind a
+/// large one's start. The result does not depend on the thread count.
 async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, CoordinatorError> {
     let task = task.clone();
     let config = handle.config.cgps.clone();
-    blocking(move || {
-        start_run(&task, config, &|event| match event {
-            StartEvent::InitialTrajectory { condition, of, init, seconds } => tracing::info!(
-                condition,
-                of,
-                ddp_cost = init.solution.cost,
-                ddp_iterations = init.solution.iterations,
+    let mut cancelled = handle.cancel_signal();
+    let span = tracing::Span::current();
+    let start = blocking(move || {
+        let _s = span.enter();
+        let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("cgps-start-{i}"))
+            .build()
+            .map_err(|e| CoordinatorError::Internal(format!("start-up threads: {e}")))?;
+        pool.install(|| start_with_progress(&task, config))
+    });
+    tokio::select! {
+        started = start => started?,
+        _ = cancelled.wait_for(|c| *c) => Err(CoordinatorError::Cancelled),
+    }
+}
+
+/// [`start_run`], logging each initial trajectory and the demonstration fit as they finish.
+fn start_with_progress(
+    task: &Task,
+    config: cgps_core::cgps::CgpsConfig,
+) -> Result<Cgps, CoordinatorError> {
+    start_run(task, config, &|event| match event {
+        StartEvent::InitialTrajectory { condition, of, init, seconds } => tracing::info!(
+            condition,
+            of,
+            ddp_cost = init.solution.cost,
+            ddp_iterations = init.solution.iterations,
+            seconds,
+            "initial trajectory optimized"
+        ),
+        StartEvent::DemoFit { samples, report, train_cost, follow_policy, seconds } => {
+            tracing::info!(
+                samples,
+                loss = report.loss_after,
                 seconds,
-                "initial trajectory optimized"
-            ),
-            StartEvent::DemoFit { samples, report, train_cost, follow_policy, seconds } => {
-                tracing::info!(
-                    samples,
-                    loss = report.loss_after,
-                    seconds,
-                    cost_train = ?train_cost,
-                    follow_policy,
-                    "policy fitted to the demonstration"
-                )
-            }
-        })
-        .map_err(|e| CoordinatorError::Task(e.to_string()))
+                cost_train = ?train_cost,
+                follow_policy,
+                "policy fitted to the demonstration"
+            )
+        }
     })
-    .await?
+    .map_err(|e| CoordinatorError::Task(e.to_string()))
 }
 
 /// One iteration's coordinator-side compute, after the jobs: lines 4–6 of Algorithm 1.
