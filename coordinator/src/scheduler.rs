@@ -206,12 +206,22 @@ impl Scheduler {
             request.set_timeout(timeout);
             let mut client = lease.client.clone();
             // The gRPC deadline travels to the worker; the local timeout also covers a worker
-            // that never answers at all.
-            let answer = tokio::time::timeout(
+            // that never answers at all. A worker dropped from the pool meanwhile (its link
+            // cut: no heartbeats, and no reset to fail the call) is not waited for; the call is
+            // dropped with it, so a late answer is never applied.
+            let call = tokio::time::timeout(
                 timeout + Duration::from_secs(1),
                 client.optimize_trajectory(request),
-            )
-            .await;
+            );
+            let answer = tokio::select! {
+                answer = call => answer,
+                () = lease.lost() => {
+                    return Outcome::Retry(format!(
+                        "{} was dropped (missed heartbeats) while running the job",
+                        lease.worker_id
+                    ));
+                }
+            };
             match answer {
                 Err(_) => {
                     Outcome::Retry(format!("no answer from {} within {timeout:?}", lease.worker_id))

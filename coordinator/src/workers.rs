@@ -55,6 +55,26 @@ impl Drop for Lease {
 }
 
 impl Lease {
+    /// Resolves once the pool no longer holds this lease's worker (it missed its heartbeats,
+    /// or another call to it failed at the transport level), even if it registered again
+    /// since: a job in flight there is then given to another worker rather than waited for.
+    pub async fn lost(&self) {
+        let mut changed = self.pool.subscribe();
+        loop {
+            let held = self
+                .pool
+                .lock()
+                .get(&self.worker_id)
+                .is_some_and(|e| e.generation == self.generation);
+            if !held {
+                return;
+            }
+            if changed.changed().await.is_err() {
+                std::future::pending::<()>().await;
+            }
+        }
+    }
+
     /// Drops the worker from the pool (its call failed at the transport level); it is back
     /// once it registers again.
     pub fn mark_lost(&self) {
