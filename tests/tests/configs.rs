@@ -148,3 +148,26 @@ fn every_shipped_config_has_a_measured_verdict_for_what_it_resolves_to_today() {
     }
     assert!(listed >= 6, "swimmer, walker and the four Figure 1 configs");
 }
+
+/// The example in docs/sim.md of a config for evaluating a policy on conditions of one's own
+/// choosing parses, and names the terrains, slope and push it says it does.
+#[test]
+fn the_documented_held_out_example_is_a_valid_config() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let doc = std::fs::read_to_string(root.join("docs/sim.md")).expect("docs/sim.md");
+    let start = doc.find("# my-terrains.toml\n").expect("the example is in docs/sim.md");
+    let text = &doc[start..start + doc[start..].find("```").expect("its block ends")];
+    let config = RunConfig::parse(text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    let test = &config.task.test;
+    assert_eq!(test.len(), 3, "{text}");
+    let seeds: Vec<_> = test
+        .iter()
+        .filter_map(|c| match &c.terrain {
+            cgps_sim::TerrainSpec::Uneven(p) => Some((p.seed, p.max_slope_deg)),
+            cgps_sim::TerrainSpec::Flat => None,
+        })
+        .collect();
+    assert_eq!(seeds, [(1234, 10.0), (99, 5.0)]);
+    let push = test[2].push.expect("the third is a push");
+    assert_eq!((push.force, push.at_step, test[2].initial.gait_steps), (-300.0, 50, 133));
+}

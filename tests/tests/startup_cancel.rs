@@ -2,6 +2,7 @@
 //! horizon) is cancelled at once, and a small run submitted beside it starts and finishes
 //! while that start-up's work still runs: the start-ups share the cores.
 
+use std::io::Write as _;
 use std::time::{Duration, Instant};
 
 use cgps_proto::pb;
@@ -46,4 +47,26 @@ async fn a_starting_run_is_cancelled_at_once_and_does_not_hold_up_another() {
     assert_eq!(run.state, pb::RunState::Succeeded as i32, "{events:?}");
     assert!(started.elapsed() < Duration::from_secs(90), "took {:?}", started.elapsed());
     assert_eq!(get_run(&mut c, "long").await.state, pb::RunState::Cancelled as i32);
+
+    // The coordinator's peak memory so far, with the long start-up still at work beside the
+    // finished small run, stays under the admission estimate of the two runs together.
+    let status = std::fs::read_to_string(format!("/proc/{}/status", coordinator.proc.pid()))
+        .expect("the coordinator's /proc status");
+    let peak_kib: usize = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .expect("VmHWM");
+    let estimate = [LONG_START.to_string(), config("swimmer-tiny.toml")]
+        .iter()
+        .map(|t| cgps_coordinator::RunConfig::parse(t).expect("parses").memory_bytes())
+        .sum::<usize>();
+    let mut err = std::io::stderr().lock();
+    let _ = writeln!(
+        err,
+        "coordinator peak memory {} MiB; admission estimate of the two runs {} MiB",
+        peak_kib >> 10,
+        estimate >> 20
+    );
+    assert!(peak_kib << 10 < estimate, "peak {peak_kib} KiB against an estimate of {estimate} B");
 }
