@@ -65,6 +65,28 @@ fn dagger_weight_is_the_relative_density_under_q() {
     assert!(dagger_weight(&q, 0, &dvector![1.0], 1e-12).is_err(), "wrong state length");
 }
 
+/// A state covariance so large that the ridge is lost to round-off (Cholesky of S + εI fails)
+/// still gives the relative density, through S's eigenvalues floored at the ridge.
+#[test]
+fn dagger_weight_survives_a_covariance_too_large_for_its_ridge() {
+    let big = 1e14;
+    let parts = one_step_q().into_parts();
+    let q = TrajectoryDistribution::new(TrajectoryParts {
+        s_cov: vec![dmatrix![big, big; big, big]],
+        ..parts
+    })
+    .expect("q");
+    let ridge = 1e-12;
+    let s = &q.s_cov()[0] + DMatrix::identity(2, 2) * ridge;
+    assert!(s.cholesky().is_none(), "the ridge is lost to round-off here");
+    // Along S's large direction (1, 1)/√2 (eigenvalue 2e14) the weight is 1 to round-off;
+    // across it the eigenvalue is 0, floored at the ridge: dᵀ d / ε = 2 for d = (1e-6, −1e-6).
+    let along = dagger_weight(&q, 0, &dvector![2.0, 1.0], ridge).expect("weight");
+    assert!((along - 1.0).abs() < 1e-12, "{along}");
+    let across = dagger_weight(&q, 0, &dvector![1.0 + 1e-6, -1e-6], ridge).expect("weight");
+    assert!((across - (-1.0f64).exp()).abs() < 1e-6, "{across}");
+}
+
 #[test]
 fn dagger_labels_are_the_oracle_mean_action() {
     let q = one_step_q();

@@ -53,11 +53,23 @@ pub fn dagger_weight(
     let n = q.state_dim();
     check::vector(|| format!("dagger state at t = {t}"), x, n)?;
     let s = &q.s_cov()[t] + DMatrix::identity(n, n) * ridge;
-    let chol =
-        s.cholesky().ok_or(CoreError::NotPositiveDefinite { what: "s_cov + ridge".into(), t })?;
     let d = x - &q.x_hat()[t];
-    let z = chol.solve(&d);
-    Ok((-0.5 * d.dot(&z)).exp())
+    let squared = match s.clone().cholesky() {
+        Some(chol) => d.dot(&chol.solve(&d)),
+        // S_t can grow by many orders of magnitude late in a long horizon (1e14 on a 500-step
+        // walker whose q_i follow an unstable policy linearization), and the ridge is then
+        // lost to round-off; the same quadratic form through S_t's eigenvalues, each floored
+        // at the ridge, is what the ridge means.
+        None => {
+            let eigen = s.symmetric_eigen();
+            if eigen.eigenvalues.iter().any(|v| !v.is_finite()) {
+                return Err(CoreError::NotPositiveDefinite { what: "s_cov + ridge".into(), t });
+            }
+            let along = eigen.eigenvectors.transpose() * &d;
+            along.iter().zip(eigen.eigenvalues.iter()).map(|(a, v)| a * a / v.max(ridge)).sum()
+        }
+    };
+    Ok((-0.5 * squared).exp())
 }
 
 /// One labelled DAGGER sample: a visited state, the oracle's action there, its weight.
