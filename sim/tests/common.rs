@@ -36,9 +36,33 @@ pub fn pushed_walker(push: PushSpec, horizon: usize) -> Task {
     spec.build().expect("pushed walker builds")
 }
 
-/// Rolls out the demonstration controller of condition `i`.
+/// Rolls out the demonstration controller of condition `i` (on its ground, without its push:
+/// the walk a pushed condition's initialization tracks).
 pub fn demo(task: &Task, i: usize, horizon: usize) -> cgps_sim::demo::DemoRollout {
     cgps_sim::demo::demo_rollout(task, Split::Train, i, horizon).expect("demo rollout")
+}
+
+/// The demonstration controller on condition `i`'s own dynamics, its push included: what
+/// the controller does when pushed.
+pub fn pushed_demo(
+    task: &Task,
+    i: usize,
+    horizon: usize,
+) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    let dynamics = task.dynamics(Split::Train, i).expect("dynamics");
+    let model = task.model().clone();
+    let mut controller =
+        cgps_sim::demo::Simbicon::new(task.spec().demo.clone(), model, dynamics.terrain().clone())
+            .expect("controller");
+    let mut xs = vec![task.initial(Split::Train, i).expect("initial").mean().clone()];
+    let mut us = Vec::with_capacity(horizon);
+    for t in 0..horizon {
+        us.push(controller.action(&xs[t]));
+        if t + 1 < horizon {
+            xs.push(dynamics.try_step(t, &xs[t], &us[t]).expect("step"));
+        }
+    }
+    (xs, us)
 }
 
 /// FNV-1a over the bits of every state.

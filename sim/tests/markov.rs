@@ -73,11 +73,11 @@ fn walker_falling_with_random_torques_is_markov() {
 #[test]
 fn pushed_walker_is_markov_and_time_varying() {
     let task = common::pushed_walker(PushSpec { force: 400.0, duration: 0.1, at_step: 50 }, 150);
-    let demo = common::demo(&task, 0, 150);
+    let (xs, us) = common::pushed_demo(&task, 0, 150);
     let d = task.dynamics(Split::Train, 0).expect("dynamics");
-    assert_markov(d, &demo.x, &demo.u, "pushed walker");
+    assert_markov(d, &xs, &us, "pushed walker");
     // The push makes the dynamics depend on t: the same (x, u) steps differently inside it.
-    let (x, u) = (&demo.x[55], &demo.u[55]);
+    let (x, u) = (&xs[55], &us[55]);
     assert_ne!(d.step(55, x, u).expect("in push"), d.step(10, x, u).expect("outside push"));
 }
 

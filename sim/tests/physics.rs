@@ -75,13 +75,13 @@ fn pushed_walker_moves_faster_than_unpushed() {
     let push = PushSpec { force: 500.0, duration: 0.1, at_step: 30 };
     let pushed = common::pushed_walker(push, 80);
     let plain = common::walker_task(&[], 80);
-    let a = common::demo(&pushed, 0, 80);
+    let (a, _) = common::pushed_demo(&pushed, 0, 80);
     let b = common::demo(&plain, 0, 80);
-    assert_eq!(a.x[30], b.x[30], "identical before the push");
+    assert_eq!(a[30], b.x[30], "identical before the push");
     assert!(
-        a.x[45][9] > b.x[45][9] + 0.5,
+        a[45][9] > b.x[45][9] + 0.5,
         "torso velocity after the push: {} vs {}",
-        a.x[45][9],
+        a[45][9],
         b.x[45][9]
     );
 }

@@ -157,7 +157,7 @@ fn a_push_arrow_appears_exactly_when_a_condition_has_a_push() {
     let push = PushSpec { force: 400.0, duration: 0.1, at_step: 80 };
     let pushed = common::pushed_walker(push, 200);
     let plain = common::walker_task(&[], 200);
-    let xs_pushed = common::demo(&pushed, 0, 200).x;
+    let (xs_pushed, _) = common::pushed_demo(&pushed, 0, 200);
     let xs_plain = common::demo(&plain, 0, 200).x;
     let terrain = Terrain::flat();
     let strips = [
