@@ -40,8 +40,10 @@ impl Outcome {
 }
 
 /// Judges a run's `policy.json`, if it wrote one.
+/// A run that failed is not judged: the policy it left is whatever it had when it stopped.
 pub fn outcome(run: Run) -> anyhow::Result<Outcome> {
     let judgement = match GaussianMlpPolicy::load(run.run_dir.join("policy.json")) {
+        Ok(_) if run.failure.is_some() => None,
         Ok(policy) => Some(judge(&run.config, &policy, &run.records)?),
         Err(_) => None,
     };

@@ -68,6 +68,7 @@ fn table_row(task: &str, o: &Outcome) -> String {
             j.iterations_to_success.map_or("—".into(), |k| k.to_string()),
         ),
         None if o.run.not_run => ("not run", "—".into(), "—".into()),
+        None if o.run.failure.is_some() => ("no (the run failed)", "—".into(), "—".into()),
         None => ("no (no policy)", "—".into(), "—".into()),
     };
     let run = &o.run;
@@ -139,6 +140,9 @@ fn generalization_row(task: &str, o: &Outcome) -> String {
             (count(Split::Train), count(Split::Test), cost(Split::Train), cost(Split::Test))
         }
         None if o.run.not_run => ("not run".into(), "not run".into(), "—".into(), "—".into()),
+        None if o.run.failure.is_some() => {
+            ("run failed".into(), "run failed".into(), "—".into(), "—".into())
+        }
         None => ("no policy".into(), "no policy".into(), "—".into(), "—".into()),
     };
     if run.not_run {
@@ -177,7 +181,11 @@ fn generalization_section(task: &TaskResults) -> String {
     for o in &task.outcomes {
         let method = o.run.method.name();
         let Some(j) = &o.judgement else {
-            let why = if o.run.not_run { "not run" } else { "the run left no policy" };
+            let why = match &o.run.failure {
+                _ if o.run.not_run => "not run".to_string(),
+                Some(reason) => format!("the run failed: {reason}"),
+                None => "the run left no policy".to_string(),
+            };
             md.push_str(&format!("| {method} | — | {why} | — | — | no |\n"));
             continue;
         };
@@ -292,6 +300,7 @@ mod tests {
             seconds: 12.4,
             trained,
             not_run: false,
+            failure: None,
         };
         Outcome { run, judgement }
     }

@@ -33,6 +33,8 @@ pub struct Run {
     pub trained: bool,
     /// Whether it was neither found finished nor trained (`cgps experiment --no-train`).
     pub not_run: bool,
+    /// Why the run failed, from its last state event, if it did.
+    pub failure: Option<String>,
 }
 
 /// `OUT/TASK/METHOD`, the directory a task × method owns.
@@ -78,6 +80,7 @@ pub fn train_or_resume(
             seconds,
             trained: false,
             not_run: true,
+            failure: None,
         });
     }
     if !finished {
@@ -96,8 +99,9 @@ pub fn train_or_resume(
     } else {
         println!("== {task} / {}: finished run found, not retrained", method.name());
     }
-    let records = read_records(&run_dir.join("events.jsonl"))?;
-    Ok(Run { method, config, run_dir, records, seconds, trained: !finished, not_run: false })
+    let (records, failure) = read_events(&run_dir.join("events.jsonl"))?;
+    let trained = !finished;
+    Ok(Run { method, config, run_dir, records, seconds, trained, not_run: false, failure })
 }
 
 /// The task's config with `cgps.algorithm` set to `method`: its TOML (what `input.toml`
@@ -136,18 +140,49 @@ fn train_child(config: &Path, out: &Path, workers: usize, label: &str) -> anyhow
     Ok(child.wait()?.success())
 }
 
-/// The iteration records of an `events.jsonl` (none if the file is missing).
-fn read_records(path: &Path) -> anyhow::Result<Vec<IterationRecord>> {
+/// The iteration records of an `events.jsonl` (none if the file is missing), and the message
+/// of its last state event if that state is `failed`.
+fn read_events(path: &Path) -> anyhow::Result<(Vec<IterationRecord>, Option<String>)> {
     #[derive(Deserialize)]
     struct Line {
         iteration: Option<IterationRecord>,
+        state: Option<String>,
+        message: Option<String>,
     }
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let mut records = Vec::new();
+    let mut failure = None;
     for (i, line) in text.lines().enumerate() {
         let parsed: Line =
             serde_json::from_str(line).with_context(|| format!("{}:{}", path.display(), i + 1))?;
         records.extend(parsed.iteration);
+        if let Some(state) = parsed.state {
+            failure = (state == "failed").then(|| parsed.message.unwrap_or_default());
+        }
     }
-    Ok(records)
+    Ok((records, failure))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_whose_last_state_is_failed_says_why() {
+        let dir = std::env::temp_dir().join(format!("cgps-events-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("scratch dir");
+        let path = dir.join("events.jsonl");
+        let lines = [
+            r#"{"message":"submitted","sequence":0,"state":"pending","unix_ms":1}"#,
+            r#"{"message":"3 training conditions","sequence":1,"state":"running","unix_ms":2}"#,
+            r#"{"message":"s_cov is not positive definite","sequence":2,"state":"failed","unix_ms":3}"#,
+        ];
+        std::fs::write(&path, lines.join("\n")).expect("written");
+        let (records, failure) = read_events(&path).expect("read");
+        assert!(records.is_empty());
+        assert_eq!(failure.as_deref(), Some("s_cov is not positive definite"));
+        std::fs::write(&path, lines[..2].join("\n")).expect("written");
+        assert_eq!(read_events(&path).expect("read").1, None, "a running run has not failed");
+        std::fs::remove_dir_all(&dir).expect("cleaned up");
+    }
 }
