@@ -128,7 +128,8 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The command line that regenerates the page's generated part as this one did.
+/// The command line that regenerates the page's generated part as this one did: training what
+/// is not finished (a page written with `--no-train` names the command that trains).
 fn command_line(args: &Args) -> String {
     let mut line = format!(
         "cargo run --release -p cgps -- experiment {} --out {} --results {} --workers {}",
@@ -142,9 +143,6 @@ fn command_line(args: &Args) -> String {
     }
     for m in &args.methods {
         line.push_str(&format!(" --method {}", m.name()));
-    }
-    if args.no_train {
-        line.push_str(" --no-train");
     }
     line
 }
