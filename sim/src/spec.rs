@@ -59,8 +59,8 @@ pub struct InitialPerturbation {
     /// Walker: start from a state of an example gait cycle, the one the demonstration
     /// controller reaches after this many steps of walking from the perturbed nominal state on
     /// the condition's ground, with no push. At most 10000. Default 0: the perturbed nominal
-    /// state itself, standing still (left out of a resolved config, which is then the one it
-    /// was before this field existed).
+    /// state itself, standing still (and then left out of a resolved config, so that a config
+    /// that does not use it resolves, and fingerprints, as if the field did not exist).
     #[serde(skip_serializing_if = "is_zero")]
     pub gait_steps: usize,
 }

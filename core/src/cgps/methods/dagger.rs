@@ -56,10 +56,10 @@ pub fn dagger_weight(
     let d = x - &q.x_hat()[t];
     let squared = match s.clone().cholesky() {
         Some(chol) => d.dot(&chol.solve(&d)),
-        // S_t can grow by many orders of magnitude late in a long horizon (1e14 on a 500-step
-        // walker whose q_i follow an unstable policy linearization), and the ridge is then
-        // lost to round-off; the same quadratic form through S_t's eigenvalues, each floored
-        // at the ridge, is what the ridge means.
+        // S_t can grow by many orders of magnitude late in a long horizon (a q_i that follows
+        // an unstable policy linearization), and the ridge is then lost to round-off; the same
+        // quadratic form through S_t's eigenvalues, each floored at the ridge, is what the
+        // ridge means.
         None => {
             let eigen = s.symmetric_eigen();
             if eigen.eigenvalues.iter().any(|v| !v.is_finite()) {
