@@ -28,6 +28,12 @@ fn cgps(args: &[&str], token_var: Option<&str>) -> Output {
     child.wait_with_output().expect("output")
 }
 
+/// `cgps coordinator` on ephemeral loopback ports with checkpoints in `data`, no auth flags.
+fn coordinator(data: &str) -> Vec<&str> {
+    let ports = ["--listen", "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0"];
+    [&["coordinator"][..], &ports, &["--data-dir", data]].concat()
+}
+
 fn refused(out: &Output, says: &str) {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "should refuse to start: {stderr}");
@@ -43,20 +49,10 @@ fn empty_tokens_are_refused_at_start() {
     let blank = blank.to_str().expect("utf-8");
     let data = dir.join("data");
     let data = data.to_str().expect("utf-8");
-    let coordinator = [
-        "coordinator",
-        "--listen",
-        "127.0.0.1:0",
-        "--metrics-listen",
-        "127.0.0.1:0",
-        "--data-dir",
-        data,
-        "--auth-token-file",
-        blank,
-    ];
-    refused(&cgps(&coordinator, None), "is empty (or only whitespace)");
-    refused(&cgps(&coordinator[..7], Some("")), "CGPS_AUTH_TOKEN is set but empty");
-    refused(&cgps(&coordinator[..7], Some("  \n")), "CGPS_AUTH_TOKEN is set but empty");
+    let with_file = [coordinator(data), vec!["--auth-token-file", blank]].concat();
+    refused(&cgps(&with_file, None), "is empty (or only whitespace)");
+    refused(&cgps(&coordinator(data), Some("")), "CGPS_AUTH_TOKEN is set but empty");
+    refused(&cgps(&coordinator(data), Some("  \n")), "CGPS_AUTH_TOKEN is set but empty");
     let status = ["runs", "--coordinator", "http://127.0.0.1:9", "--auth-token-file", blank];
     refused(&cgps(&status, None), "is empty (or only whitespace)");
 }
@@ -67,15 +63,7 @@ fn serving_without_a_token_needs_no_auth_and_warns() {
     std::fs::create_dir_all(&dir).expect("scratch dir");
     let data = dir.join("data");
     let data = data.to_str().expect("utf-8");
-    let coordinator = [
-        "coordinator",
-        "--listen",
-        "127.0.0.1:0",
-        "--metrics-listen",
-        "127.0.0.1:0",
-        "--data-dir",
-        data,
-    ];
+    let coordinator = coordinator(data);
     refused(&cgps(&coordinator, None), "pass --no-auth to serve without authentication");
     let worker = [
         "worker",

@@ -202,26 +202,27 @@ impl RunConfig {
     /// being decoded) and the largest job result's rollouts twice (decoded, and gathered for
     /// the policy fit). docs/service.md ("Admission") has the reasoning; a test measures it.
     pub fn memory_bytes(&self) -> usize {
+        let (q, rollouts) = self.job_sizes();
+        self.task.train.len() * (3 * q + 2 * rollouts)
+    }
+
+    /// An upper estimate of the largest job result, bytes: the new q_i and its rollouts, with
+    /// 10% for the wire's framing and field tags.
+    pub fn job_result_bytes(&self) -> usize {
+        let (q, rollouts) = self.job_sizes();
+        (q + rollouts) * 11 / 10
+    }
+
+    /// One condition's q_i (T × (n + m + nm + m² + n²) doubles) and the rollouts of its largest
+    /// job result (T × (n + m + 1) doubles each), bytes.
+    fn job_sizes(&self) -> (usize, usize) {
         let model = self.task.robot.as_robot().model();
         let features = if self.task.gait_features { cgps_sim::dynamics::GAIT_FEATURES } else { 0 };
         let (n, m) = (model.state_dim() + features, model.action_dim());
         let t = self.task.horizon();
         let q = t * (n + m + n * m + m * m + n * n) * 8;
         let rollouts = self.rollouts_per_job().1 * t * (n + m + 1) * 8;
-        self.task.train.len() * (3 * q + 2 * rollouts)
-    }
-
-    /// An upper estimate of the largest job result, bytes: the new q_i (T × (n + m + nm + m² +
-    /// n²) doubles) and every rollout's states, actions and costs (T × (n + m + 1) doubles
-    /// each), with 10% for the wire's framing and field tags.
-    pub fn job_result_bytes(&self) -> usize {
-        let model = self.task.robot.as_robot().model();
-        let features = if self.task.gait_features { cgps_sim::dynamics::GAIT_FEATURES } else { 0 };
-        let (n, m) = (model.state_dim() + features, model.action_dim());
-        let t = self.task.horizon();
-        let q = t * (n + m + n * m + m * m + n * n);
-        let rollouts = self.rollouts_per_job().1 * t * (n + m + 1);
-        (q + rollouts) * 8 * 11 / 10
+        (q, rollouts)
     }
 
     /// The config with every default filled in, as TOML (what `config.toml` of a run holds).
@@ -258,7 +259,8 @@ mod tests {
 
     #[test]
     fn a_result_too_large_for_one_message_is_refused_at_submit_naming_its_count() {
-        // One condition takes all 1000 rollouts: 1000 × 500 steps × 25 doubles, about 100 MB.
+        // One condition takes all of cost-weighted regression's rollouts, so its results are
+        // the largest a default walker run sends.
         let config = RunConfig::parse(WALKER).expect("fits");
         let bytes = config.job_result_bytes();
         assert!((100 << 20..120 << 20).contains(&bytes), "{bytes}");

@@ -29,7 +29,8 @@ pub struct ConditionVerdict {
     /// Whether the robot fell (the walker's torso too low or tilted; never for the swimmer).
     pub fell: bool,
     /// When it fell: the time of the first state that failed the fall test, s from the start.
-    /// Absent when it did not fall (and in verdicts written before it was recorded).
+    /// Absent when it did not fall, or when the verdict does not say (it is optional on the
+    /// wire and in `verdict.json`).
     #[serde(default)]
     pub fell_at: Option<f64>,
     /// Whether the rollout passed the task test.

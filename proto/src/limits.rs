@@ -7,11 +7,10 @@ pub const PROTOCOL_VERSION: u32 = 1;
 /// The largest job or job result on the wire, in bytes (both directions, both ends).
 ///
 /// A job carries q_i, T × (n + m + nm + m² + n²) doubles, plus the policy; a result carries the
-/// new q_i and T × N × n sample doubles. For the walker (n = 18, m = 6) that is 492 doubles per
-/// step, so T = 1000 steps is 3.9 MB for q_i, and N = 50 samples add 7.2 MB. The limit leaves room
-/// for longer horizons; cost-weighted regression's 1000 rollouts of the walker's 500 steps on
-/// one condition are about 100 MB. 256 MiB holds that without letting a garbage length
-/// allocate gigabytes, and a run whose jobs would need more is refused at submit.
+/// new q_i and the rollouts' states, actions and costs. The limit is large enough for long
+/// walker horizons and for cost-weighted regression's many rollouts on one condition, small
+/// enough that a garbage length cannot allocate gigabytes; a run whose jobs would need more is
+/// refused at submit (docs/service.md has the sizes).
 pub const MAX_JOB_MESSAGE_BYTES: usize = 256 << 20;
 
 /// The largest client request the coordinator accepts (configs are a few kilobytes) and the

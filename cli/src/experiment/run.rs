@@ -31,7 +31,7 @@ pub struct Run {
     pub seconds: f64,
     /// Whether it was trained now, rather than found finished.
     pub trained: bool,
-    /// Whether it was neither found finished nor trained (`cgps experiment --no-train`).
+    /// Whether it has no finished run and was not trained (`--no-train` trains nothing).
     pub not_run: bool,
     /// Why the run failed, from its last state event, if it did.
     pub failure: Option<String>,
