@@ -18,6 +18,10 @@ use cgps_testkit::procs::{Proc, cgps_bin};
 use cgps_tests::clients::{self, get_run, policy_bits, submit, wait_running, watch_all};
 use cgps_tests::{config, prometheus};
 
+/// Iterations of each run: enough that the faulted run is still going after both faults and
+/// the re-registrations between them, on an idle machine too.
+const ITERATIONS: u64 = 80;
+
 /// The coordinator's ports inside its namespace.
 const GRPC_PORT: u16 = 50051;
 const METRICS_PORT: u16 = 9100;
@@ -118,6 +122,10 @@ fn spawn_in(ns: &str, name: &str, args: &[String], log: &Path) -> Proc {
     proc
 }
 
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|s| s.to_string()).collect()
+}
+
 fn alive_workers(metrics: &str) -> Option<f64> {
     let m = prometheus::parse(&prometheus::scrape(metrics).ok()?).ok()?;
     m.value("cgps_workers_alive", &[])
@@ -145,7 +153,7 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
     let (caddr, grpc) = (net.addr(1), format!("{}:{GRPC_PORT}", net.addr(1)));
     let metrics = format!("{caddr}:{METRICS_PORT}");
     let data = dir.path().join("data").display().to_string();
-    let coordinator_args: Vec<String> = [
+    let coordinator_args = strings(&[
         "coordinator",
         "--listen",
         &grpc,
@@ -158,10 +166,7 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
         "--log-format",
         "json",
         "--no-auth",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    ]);
     let _coordinator =
         spawn_in(&net.coordinator, "coordinator", &coordinator_args, &dir.path().join("c.log"));
     let url = format!("http://{grpc}");
@@ -170,7 +175,7 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
     for (i, ns) in net.workers.iter().enumerate() {
         let addr = net.addr(2 + i as u8);
         let wm = format!("{addr}:{METRICS_PORT}");
-        let args: Vec<String> = [
+        let args = strings(&[
             "worker",
             "--coordinator",
             &url,
@@ -185,19 +190,16 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
             "--log-format",
             "json",
             "--no-auth",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+        ]);
         let log = dir.path().join(format!("w{}.log", i + 1));
         workers.push(spawn_in(ns, "worker", &args, &log));
         worker_metrics.push(wm);
     }
     wait_alive(&metrics, 2.0, Duration::from_secs(20));
     let mut c = clients::coordinator(&url, None);
-    // Long enough for both faults and the re-registrations between them.
-    let text = config("swimmer-slow.toml").replace("iterations = 3", "iterations = 24");
-    assert!(text.contains("iterations = 24"));
+    let text = config("swimmer-slow.toml")
+        .replace("iterations = 3", &format!("iterations = {ITERATIONS}"));
+    assert!(text.contains(&format!("iterations = {ITERATIONS}")));
 
     submit(&mut c, "reference", &text).await;
     watch_all(&mut c, "reference", 0, Duration::from_secs(300)).await;
@@ -236,10 +238,10 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
     let events = watch_all(&mut c, "partitioned", 0, Duration::from_secs(300)).await;
     let run = get_run(&mut c, "partitioned").await;
     assert_eq!(run.state(), pb::RunState::Succeeded, "events: {events:?}");
-    assert_eq!(run.completed_iterations, 24);
+    assert_eq!(run.completed_iterations, ITERATIONS);
     let iterations = clients::iterations(&events);
     let numbers: Vec<u64> = iterations.iter().map(|r| r.iteration).collect();
-    assert_eq!(numbers, (0..24).collect::<Vec<_>>(), "each iteration applied once");
+    assert_eq!(numbers, (0..ITERATIONS).collect::<Vec<_>>(), "each iteration applied once");
     assert_eq!(policy_bits(&mut c, "partitioned").await, reference, "bitwise the no-fault policy");
 
     let m = prometheus::parse(&prometheus::scrape(&metrics).expect("scrape")).expect("text");
@@ -247,6 +249,7 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
     assert!(retried >= 2.0, "both cuts lost a running job ({retried} retried)");
     assert_eq!(m.value("cgps_jobs_failed_total", &[]), Some(0.0));
     let dispatched = m.value("cgps_jobs_dispatched_total", &[]).expect("dispatch counter");
-    assert_eq!(dispatched, 96.0 + retried, "2 runs × 24 iterations × 2 conditions, plus retries");
+    let jobs = (2 * 2 * ITERATIONS) as f64;
+    assert_eq!(dispatched, jobs + retried, "2 runs × the iterations × 2 conditions, plus retries");
     drop(workers);
 }
