@@ -181,7 +181,7 @@ impl WorkerService {
             }
         };
         self.state.metrics.jobs_completed.inc();
-        tracing::debug!(seconds = result.0, "job done");
+        tracing::info!(seconds = result.0, "job done");
         Ok(Response::new(pb::OptimizeTrajectoryResponse {
             key: Some(key),
             result: Some(result.1),
