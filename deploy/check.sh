@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Static checks of everything in deploy/ (run by .ci/run; Docker cannot run on the CI machine,
-# so no image is built here):
+# Static checks of everything in deploy/ (run by .ci/run; the image is built and run by
+# tests/tests/containers.rs):
 #   - every kustomize overlay (and the base) renders with `kubectl kustomize`, and the rendered
 #     manifests pass `kubernetes-validate --strict`;
 #   - compose.yaml validates against the compose specification;
-#   - hadolint reports nothing on the Dockerfile;
+#   - hadolint reports nothing on either Dockerfile, and shellcheck nothing on the scripts;
 #   - the Grafana dashboard JSON and the Grafana provisioning parse and fit together, and every
 #     PromQL query of the dashboard parses (`promtool check rules`);
 #   - `promtool check config` passes on the Prometheus config.
@@ -35,7 +35,7 @@ if [[ ! -x "$venv/bin/python" ]] || [[ "$(cat "$venv/.requirements.sha256" 2>/de
     echo "$want" > "$venv/.requirements.sha256"
 fi
 bin="$venv/bin"
-for tool in kubectl kubernetes-validate check-jsonschema hadolint; do
+for tool in kubectl kubernetes-validate check-jsonschema hadolint shellcheck; do
     [[ -x "$bin/$tool" ]] || fail "$tool missing from $venv (delete it to reinstall)"
 done
 
@@ -70,10 +70,16 @@ step "check-jsonschema --builtin-schema vendor.compose-spec compose.yaml"
 "$bin/check-jsonschema" --builtin-schema vendor.compose-spec compose.yaml
 
 # --- Dockerfile ---------------------------------------------------------------------------
-step "hadolint Dockerfile"
-findings="$("$bin/hadolint" --no-color --failure-threshold style Dockerfile)" \
-    || fail "hadolint: $findings"
-[[ -z "$findings" ]] || fail "hadolint reported: $findings"
+for dockerfile in Dockerfile Dockerfile.prebuilt; do
+    step "hadolint $dockerfile"
+    findings="$("$bin/hadolint" --no-color --failure-threshold style "$dockerfile")" \
+        || fail "hadolint: $findings"
+    [[ -z "$findings" ]] || fail "hadolint reported: $findings"
+done
+
+# --- Scripts ------------------------------------------------------------------------------
+step "shellcheck"
+(cd .. && "$bin/shellcheck" -x deploy/*.sh) || fail "shellcheck reported the findings above"
 
 # --- Grafana and Prometheus ---------------------------------------------------------------
 step "Grafana dashboard, provisioning and Prometheus config"

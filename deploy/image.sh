@@ -17,6 +17,7 @@
 # With a registry, `docker build -f deploy/Dockerfile -t cgps:local .` builds the same image
 # from source instead (see deploy/README.md).
 set -euo pipefail
+# shellcheck source=deploy/podman-lib.sh
 source "$(dirname "$0")/podman-lib.sh"
 
 binary=""

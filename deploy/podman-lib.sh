@@ -1,3 +1,4 @@
+# shellcheck shell=bash
 # Shared by deploy/image.sh and deploy/podman.sh (sourced, not run).
 
 say() { printf '== %s\n' "$*" >&2; }

@@ -14,11 +14,12 @@
 # The coordinator's gRPC port is published on 127.0.0.1:$CGPS_PORT (default 50051), so
 # `cgps submit CONFIG --coordinator http://127.0.0.1:50051` works from the host too.
 #
-# The cgps command lines and health checks are those of the compose services (the coordinator
-# answers to the name `coordinator` on the network, as in compose); tests/tests/containers.rs
-# checks that they stay equal. Jaeger, Prometheus and Grafana are left out: set
-# OTEL_EXPORTER_OTLP_ENDPOINT to send traces to a collector you run.
+# The cgps command lines and the worker's health check are those of the compose services (the
+# coordinator answers to the name `coordinator` on the network, as in compose);
+# tests/tests/deploy_entrypoint.rs checks that they stay equal. Jaeger, Prometheus and Grafana
+# are left out: set OTEL_EXPORTER_OTLP_ENDPOINT to send traces to a collector you run.
 set -euo pipefail
+# shellcheck source=deploy/podman-lib.sh
 source "$(dirname "$0")/podman-lib.sh"
 
 stack="${CGPS_STACK:-cgps}"
@@ -26,7 +27,6 @@ image="${CGPS_IMAGE:-cgps:local}"
 port="${CGPS_PORT:-50051}"
 
 coordinator_args=(coordinator --listen 0.0.0.0:50051 --metrics-listen 0.0.0.0:9100 --data-dir /var/lib/cgps)
-coordinator_health=(cgps health 127.0.0.1:50051)
 worker_args=(worker --coordinator http://coordinator:50051 --listen 0.0.0.0:50052 --metrics-listen 0.0.0.0:9101)
 worker_health=(cgps health 127.0.0.1:50052)
 
@@ -85,13 +85,14 @@ up() {
     mapfile -t limits < <(ulimits)
     pod network exists "$stack" || pod network create "$stack" > /dev/null
     pod volume exists "$stack-data" || pod volume create "$stack-data" > /dev/null
-    # Health is checked by `wait_healthy` (`podman healthcheck run`): a timer needs systemd,
-    # which a host without it lacks.
+    # The coordinator's health check is the image's HEALTHCHECK; a worker's checks its own
+    # port, as in compose. `wait_healthy` runs them (`podman healthcheck run`): podman's timer
+    # for them needs systemd, which a host without it lacks.
     pod run -d --name "$stack-coordinator" --hostname "$stack-coordinator" \
         --network "$stack" --network-alias coordinator "${limits[@]}" "${env[@]}" \
         -e OTEL_SERVICE_NAME=cgps-coordinator \
         -v "$stack-data:/var/lib/cgps" -p "127.0.0.1:$port:50051" \
-        --health-cmd "$(json_array "${coordinator_health[@]}")" --health-interval disable \
+        --health-interval disable \
         "$image" "${coordinator_args[@]}" > /dev/null
     wait_healthy "$stack-coordinator"
     local k
@@ -120,7 +121,8 @@ submit() {
     local env limits
     mapfile -t env < <(common_env)
     mapfile -t limits < <(ulimits)
-    pod run --rm --network "$stack" "${limits[@]}" "${env[@]}" \
+    # A one-off client: no health check, as compose's `submit` service.
+    pod run --rm --no-healthcheck --network "$stack" "${limits[@]}" "${env[@]}" \
         -v "$(cd "$(dirname "$config")" && pwd)/$(basename "$config"):/etc/cgps/run.toml:ro" \
         "$image" submit /etc/cgps/run.toml --coordinator http://coordinator:50051 --wait "$@"
 }

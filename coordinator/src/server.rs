@@ -25,6 +25,10 @@ use crate::scheduler::Scheduler;
 use crate::settings::CoordinatorSettings;
 use crate::workers::WorkerPool;
 
+/// How long requests in flight may go on after shutdown starts: watch streams do not end on
+/// their own, and clients see them end when the connection closes.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
+
 /// Runs a coordinator on `listener` (and `/metrics` on `metrics_listener`) until `shutdown`
 /// resolves. On start it resumes every unfinished run found under the data dir. On shutdown
 /// health turns NOT_SERVING, run drivers stop (their runs resume from their last checkpoint
@@ -115,14 +119,16 @@ pub async fn run_coordinator(
         runs_for_stop.stop_all();
         let _ = stop_tx.send(true);
     };
-    let served = builder
+    let router = builder
         .add_service(health_service)
         .add_service(reflection)
         .add_service(reflection_v1alpha)
         .add_service(InterceptedService::new(client_api, auth.clone()))
-        .add_service(InterceptedService::new(registry_api, auth))
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), stopping)
-        .await;
+        .add_service(InterceptedService::new(registry_api, auth));
+    let served = serving::serve_with_grace(stopping, SHUTDOWN_GRACE, |signal| {
+        router.serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal)
+    })
+    .await;
     reaper.abort();
     runs.stop_all();
     if let Some(t) = metrics_task {

@@ -173,3 +173,42 @@ pub async fn bind(addr: SocketAddr) -> std::io::Result<TcpListener> {
         .await
         .map_err(|e| std::io::Error::new(e.kind(), format!("cannot listen on {addr}: {e}")))
 }
+
+/// Runs a server built by `serve` around a shutdown signal, until it ends or until `grace`
+/// after `stopping` fired, whichever comes first; returning drops the connections still open.
+///
+/// A graceful shutdown waits for every request in flight, and some never end on their own: a
+/// client's watch stream, or a response to a peer that vanished (its connection half-open
+/// after a network cut). Without the bound, a stopped process waits for its supervisor's kill.
+pub async fn serve_with_grace<F, E>(
+    stopping: impl Future<Output = ()> + Send + 'static,
+    grace: std::time::Duration,
+    serve: impl FnOnce(std::pin::Pin<Box<dyn Future<Output = ()> + Send>>) -> F,
+) -> Result<(), E>
+where
+    F: Future<Output = Result<(), E>>,
+{
+    let (fired_tx, mut fired) = tokio::sync::watch::channel(false);
+    let served = serve(Box::pin(async move {
+        stopping.await;
+        let _ = fired_tx.send(true);
+    }));
+    tokio::pin!(served);
+    let overdue = async move {
+        // The sender goes only with the server's own end, which the other branch takes.
+        if fired.wait_for(|f| *f).await.is_err() {
+            std::future::pending::<()>().await;
+        }
+        tokio::time::sleep(grace).await;
+    };
+    tokio::select! {
+        result = &mut served => result,
+        () = overdue => {
+            tracing::warn!(
+                grace_seconds = grace.as_secs_f64(),
+                "requests still open after the shutdown grace period; closing their connections"
+            );
+            Ok(())
+        }
+    }
+}

@@ -105,3 +105,51 @@ async fn restart_after_a_checkpoint_resumes_and_ends_bitwise_equal() {
     assert_eq!(replay.len(), events.len(), "the whole history, and the stream ends");
     assert_eq!(policy_bits(&mut c, "restarted").await, reference);
 }
+
+/// SIGTERM with a client watching a running run: the watch stream would never end on its own,
+/// and a graceful shutdown that waited for it would hang until the supervisor's kill. The
+/// coordinator exits within its grace period, and the run resumes on the next start.
+#[tokio::test(flavor = "multi_thread")]
+async fn sigterm_with_a_watch_stream_open_exits_and_the_run_resumes() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let data = dir.path().join("data");
+    let port = free_port();
+    let mut coordinator = Coordinator::start(dir.path(), &data, port, &[], &[]);
+    let _worker = Worker::start(dir.path(), &coordinator.url, 1, &[], &[]);
+    wait_workers(&coordinator.metrics, 1.0, Duration::from_secs(20));
+    let mut c = clients::coordinator(&coordinator.url, None);
+    let text = config("swimmer-slow.toml").replace("iterations = 3", "iterations = 200");
+    submit(&mut c, "watched", &text).await;
+    let mut stream = c
+        .watch_run(pb::WatchRunRequest { run_id: "watched".into(), from_sequence: 0 })
+        .await
+        .expect("watch")
+        .into_inner();
+    loop {
+        let e = tokio::time::timeout(Duration::from_secs(120), stream.next())
+            .await
+            .expect("an event")
+            .expect("open")
+            .expect("ok");
+        if matches!(e.kind, Some(pb::run_event::Kind::Iteration(_))) {
+            break;
+        }
+    }
+    // Far more than the grace period, far less than a run of 200 iterations.
+    assert_eq!(
+        coordinator.proc.terminate(Duration::from_secs(30)),
+        Some(0),
+        "the coordinator exits cleanly on SIGTERM with a watcher attached"
+    );
+    // The watcher sees its stream end (with or without a status), not a hang.
+    let ended = tokio::time::timeout(Duration::from_secs(10), async {
+        while let Some(Ok(_)) = stream.next().await {}
+    })
+    .await;
+    assert!(ended.is_ok(), "the watch stream did not end when the coordinator exited");
+
+    let coordinator = Coordinator::start(dir.path(), &data, port, &[], &[]);
+    let mut c = clients::coordinator(&coordinator.url, None);
+    let run = get_run(&mut c, "watched").await;
+    assert_eq!(run.state(), pb::RunState::Running, "resumed: {run:?}");
+}

@@ -214,6 +214,73 @@ fn dockerfile_entrypoint_cmd_and_healthcheck_run() {
     assert_metrics_served(lo.coordinator_metrics, "coordinator");
 }
 
+/// From the line that starts the runtime stage to the end of the file.
+fn runtime_stage(text: &str) -> &str {
+    let start = text
+        .lines()
+        .find(|l| l.starts_with("FROM ") && l.ends_with(" AS runtime"))
+        .expect("a FROM ... AS runtime line");
+    &text[text.find(start).expect("the line is in the text")..]
+}
+
+#[test]
+fn both_dockerfiles_share_the_runtime_stage_byte_for_byte() {
+    let source = deploy_file("Dockerfile");
+    let prebuilt = deploy_file("Dockerfile.prebuilt");
+    assert_eq!(
+        runtime_stage(&prebuilt),
+        runtime_stage(&source),
+        "deploy/Dockerfile.prebuilt's runtime stage differs from deploy/Dockerfile's"
+    );
+    // Both hand the runtime stage the binary at the same path of a stage named `builder`.
+    for text in [&source, &prebuilt] {
+        let instructions = dockerfile_instructions(text);
+        assert!(
+            instructions.iter().any(|(w, a)| w == "FROM" && a.ends_with(" AS builder")),
+            "no builder stage"
+        );
+    }
+    assert!(runtime_stage(&source).contains("COPY --from=builder /out/cgps /usr/local/bin/cgps"));
+    assert!(prebuilt.contains("COPY cgps /out/cgps"));
+}
+
+// ------------------------------------------------------------------------------------------
+// podman
+// ------------------------------------------------------------------------------------------
+
+/// The words of the bash array `name=(...)` on one line of `script`.
+fn script_array(script: &str, name: &str) -> Vec<String> {
+    let prefix = format!("{name}=(");
+    let line = script
+        .lines()
+        .find(|l| l.starts_with(&prefix))
+        .unwrap_or_else(|| panic!("no {prefix}...) line"));
+    let inner = line[prefix.len()..].strip_suffix(')').expect("the array ends on its line");
+    assert!(!inner.contains(['"', '\'', '$']), "{name}: quoting or expansion is not read here");
+    inner.split_whitespace().map(str::to_string).collect()
+}
+
+#[test]
+fn podman_script_runs_the_compose_command_lines() {
+    let compose = yaml_doc(&deploy_file("compose.yaml"));
+    let script = deploy_file("podman.sh");
+    for (service, array) in [("coordinator", "coordinator_args"), ("worker", "worker_args")] {
+        let mut argv = vec!["cgps".to_string()];
+        argv.extend(script_array(&script, array));
+        assert_eq!(argv, compose_service(&compose, service).command, "{service}");
+    }
+    assert_eq!(
+        Some(script_array(&script, "worker_health")),
+        compose_service(&compose, "worker").health,
+        "the worker's health check"
+    );
+    // The coordinator's is the image's, which compose repeats.
+    let instructions = dockerfile_instructions(&deploy_file("Dockerfile"));
+    let healthcheck = last_instruction(&instructions, "HEALTHCHECK");
+    let (_, image_health) = healthcheck.split_once("CMD ").expect("HEALTHCHECK ... CMD [..]");
+    assert_eq!(Some(json_strings(image_health)), compose_service(&compose, "coordinator").health);
+}
+
 // ------------------------------------------------------------------------------------------
 // Kubernetes
 // ------------------------------------------------------------------------------------------

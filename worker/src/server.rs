@@ -23,6 +23,11 @@ use crate::membership;
 use crate::runner::JobRunner;
 use crate::service::{WorkerService, WorkerState};
 
+/// How long, once the running jobs are done, their responses may take to reach the
+/// coordinator before shutdown closes the connections: a coordinator cut off by the network
+/// never acknowledges them.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(5);
+
 /// How a worker runs.
 #[derive(Debug, Clone)]
 pub struct WorkerSettings {
@@ -157,13 +162,15 @@ pub async fn run_worker(
         })?;
         builder = builder.tls_config(config)?;
     }
-    builder
+    let router = builder
         .add_service(health_service)
         .add_service(reflection)
         .add_service(reflection_v1alpha)
-        .add_service(InterceptedService::new(worker, ServerAuth::new(settings.token.as_deref())))
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), drained)
-        .await?;
+        .add_service(InterceptedService::new(worker, ServerAuth::new(settings.token.as_deref())));
+    serving::serve_with_grace(drained, SHUTDOWN_GRACE, |signal| {
+        router.serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal)
+    })
+    .await?;
 
     let _ = tokio::time::timeout(Duration::from_secs(5), membership).await;
     if let Some(t) = metrics_task {
