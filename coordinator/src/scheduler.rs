@@ -77,13 +77,17 @@ impl Scheduler {
         let mut results: Vec<Option<TrajectoryResult>> = vec![None; jobs.len()];
         let mut remaining = jobs.len();
         let mut queue: VecDeque<(usize, u32)> = (0..jobs.len()).map(|i| (i, 0)).collect();
-        let mut in_flight = FuturesUnordered::new();
         let mut slots = self.pool.subscribe();
+        // Declared before `in_flight`, so dropped after it: the run keeps its place until its
+        // leases are given back.
+        let demand = self.pool.demand(run_id);
+        let mut in_flight = FuturesUnordered::new();
 
         while remaining > 0 {
             slots.borrow_and_update();
+            demand.set_waiting(queue.len());
             while let Some(&(idx, attempt)) = queue.front() {
-                let Some(lease) = self.pool.try_acquire() else { break };
+                let Some(lease) = demand.try_acquire() else { break };
                 queue.pop_front();
                 in_flight.push(
                     self.attempt(lease, run_id, task_spec_json.clone(), jobs[idx].clone(), attempt)

@@ -3,6 +3,11 @@
 //! Workers push nothing: they register and heartbeat, and the coordinator calls them. A
 //! worker is leased one slot per job (never more than its `max_jobs`); a lost worker (a failed
 //! call, a missed heartbeat) is dropped and comes back by registering again.
+//!
+//! Runs share the slots fairly: a free slot goes to the run with queued jobs that holds the
+//! fewest slots, and among equals to the one that has waited longest. A small run submitted
+//! behind a large one gets every other free slot, not the gaps between the large run's
+//! iterations.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -28,9 +33,21 @@ struct Entry {
     generation: u64,
 }
 
+/// A run's claim on slots.
+struct Share {
+    /// Jobs queued for a slot.
+    waiting: usize,
+    /// Slots leased now.
+    held: usize,
+    /// When `waiting` last rose from zero (a pool-wide counter), for first-come order.
+    since: u64,
+}
+
 /// The registered workers.
 pub struct WorkerPool {
-    // A std mutex: it guards a small map and is never held across an await.
+    // Std mutexes: they guard small maps and are never held across an await. Where both are
+    // taken, `shares` is taken first.
+    shares: Mutex<Shares>,
     workers: Mutex<HashMap<String, Entry>>,
     next_generation: Mutex<u64>,
     changed: watch::Sender<u64>,
@@ -38,11 +55,75 @@ pub struct WorkerPool {
     metrics: Arc<Metrics>,
 }
 
+#[derive(Default)]
+struct Shares {
+    runs: HashMap<String, Share>,
+    clock: u64,
+}
+
+/// A run's place in the queue for slots, from [`WorkerPool::demand`]; dropping it withdraws
+/// the run.
+pub struct Demand {
+    pool: Arc<WorkerPool>,
+    run_id: String,
+}
+
+impl Demand {
+    /// Says how many of the run's jobs wait for a slot.
+    pub fn set_waiting(&self, waiting: usize) {
+        let mut shares = self.pool.shares();
+        let clock = shares.clock;
+        if let Some(share) = shares.runs.get_mut(&self.run_id) {
+            if share.waiting == 0 && waiting > 0 {
+                share.since = clock;
+            }
+            share.waiting = waiting;
+        }
+        shares.clock += 1;
+    }
+
+    /// A free slot for one of the run's jobs, on the least loaded accepting worker, if there
+    /// is one and it is this run's turn.
+    pub fn try_acquire(&self) -> Option<Lease> {
+        let lease = {
+            let mut shares = self.pool.shares();
+            let mine = shares.runs.get(&self.run_id)?;
+            let key = |s: &Share| (s.held, s.since);
+            let (my_key, my_id) = (key(mine), self.run_id.as_str());
+            let ahead = shares
+                .runs
+                .iter()
+                .filter(|(id, s)| s.waiting > 0 && id.as_str() != my_id)
+                .any(|(id, s)| (key(s), id.as_str()) < (my_key, my_id));
+            if ahead {
+                return None;
+            }
+            let lease = self.pool.lease_worker(&self.run_id)?;
+            let share = shares.runs.get_mut(&self.run_id).expect("checked above");
+            share.held += 1;
+            share.waiting = share.waiting.saturating_sub(1);
+            lease
+        };
+        // Holding one more slot may have passed the turn to another run.
+        self.pool.bump();
+        Some(lease)
+    }
+}
+
+impl Drop for Demand {
+    fn drop(&mut self) {
+        self.pool.shares().runs.remove(&self.run_id);
+        self.pool.bump();
+    }
+}
+
 /// One job slot on one worker; dropping it frees the slot.
 pub struct Lease {
     pool: Arc<WorkerPool>,
     /// The worker's id.
     pub worker_id: String,
+    /// The run the slot is leased to.
+    run_id: String,
     generation: u64,
     /// A client to the worker.
     pub client: WorkerClient<AuthChannel>,
@@ -50,6 +131,9 @@ pub struct Lease {
 
 impl Drop for Lease {
     fn drop(&mut self) {
+        if let Some(share) = self.pool.shares().runs.get_mut(&self.run_id) {
+            share.held = share.held.saturating_sub(1);
+        }
         self.pool.release(&self.worker_id, self.generation);
     }
 }
@@ -109,12 +193,25 @@ impl WorkerPool {
     pub fn new(options: ClientOptions, metrics: Arc<Metrics>) -> Arc<Self> {
         let (changed, _) = watch::channel(0);
         Arc::new(Self {
+            shares: Mutex::new(Shares::default()),
             workers: Mutex::new(HashMap::new()),
             next_generation: Mutex::new(0),
             changed,
             options,
             metrics,
         })
+    }
+
+    fn shares(&self) -> MutexGuard<'_, Shares> {
+        self.shares.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Enters `run_id` in the queue for slots, with no job waiting yet. One per run at a time.
+    pub fn demand(self: &Arc<Self>, run_id: &str) -> Demand {
+        let mut shares = self.shares();
+        let since = shares.clock;
+        shares.runs.insert(run_id.to_string(), Share { waiting: 0, held: 0, since });
+        Demand { pool: self.clone(), run_id: run_id.to_string() }
     }
 
     fn lock(&self) -> MutexGuard<'_, HashMap<String, Entry>> {
@@ -237,8 +334,8 @@ impl WorkerPool {
         v
     }
 
-    /// A free slot on the least loaded accepting worker, if any.
-    pub fn try_acquire(self: &Arc<Self>) -> Option<Lease> {
+    /// A free slot on the least loaded accepting worker, if any, leased to `run_id`.
+    fn lease_worker(self: &Arc<Self>, run_id: &str) -> Option<Lease> {
         let mut w = self.lock();
         let (id, e) = w
             .iter_mut()
@@ -252,6 +349,7 @@ impl WorkerPool {
         Some(Lease {
             pool: self.clone(),
             worker_id: id.clone(),
+            run_id: run_id.to_string(),
             generation: e.generation,
             client: e.client.clone(),
         })
@@ -278,5 +376,76 @@ impl WorkerPool {
             tracing::warn!(worker = worker_id, "worker lost; dropped until it registers again");
             self.bump();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pool with one worker of `slots` slots. Its URL is never dialled: the client connects
+    /// lazily, and these tests only lease.
+    fn pool(slots: usize) -> Arc<WorkerPool> {
+        let pool = WorkerPool::new(ClientOptions::default(), Arc::new(Metrics::new()));
+        pool.register("w", "http://127.0.0.1:9", slots).expect("a valid URL");
+        pool
+    }
+
+    #[tokio::test]
+    async fn a_freed_slot_goes_to_the_run_holding_fewer() {
+        let pool = pool(2);
+        let large = pool.demand("large");
+        large.set_waiting(8);
+        let a = large.try_acquire().expect("a free slot");
+        let b = large.try_acquire().expect("a second free slot");
+        assert!(large.try_acquire().is_none(), "the worker has two slots");
+
+        // A small run queues behind the large one, which holds both slots.
+        let small = pool.demand("small");
+        small.set_waiting(1);
+        drop(a);
+        assert!(large.try_acquire().is_none(), "the large run holds more: not its turn");
+        let s = small.try_acquire().expect("the small run's turn");
+        assert!(small.try_acquire().is_none());
+
+        // Both hold one; the small run has nothing queued, so the next slot is the large run's.
+        drop(b);
+        let c = large.try_acquire().expect("the large run's turn");
+        drop((s, c));
+    }
+
+    #[tokio::test]
+    async fn among_equals_the_run_that_waited_longest_goes_first() {
+        let pool = pool(1);
+        let holder = pool.demand("holder");
+        holder.set_waiting(1);
+        let lease = holder.try_acquire().expect("a free slot");
+        let first = pool.demand("first");
+        let second = pool.demand("second");
+        // "second" queues its job first, though it entered the pool later.
+        second.set_waiting(1);
+        first.set_waiting(1);
+        holder.set_waiting(1);
+        drop(lease);
+        assert!(first.try_acquire().is_none(), "second has waited longer");
+        assert!(holder.try_acquire().is_none(), "holder waited least");
+        let l = second.try_acquire().expect("second's turn");
+        drop(l);
+        assert!(holder.try_acquire().is_none(), "first has waited longer than holder");
+        let l = first.try_acquire().expect("first's turn");
+        drop(l);
+        assert!(holder.try_acquire().is_some());
+    }
+
+    #[tokio::test]
+    async fn a_withdrawn_run_does_not_keep_its_turn() {
+        let pool = pool(1);
+        let gone = pool.demand("gone");
+        gone.set_waiting(3);
+        let other = pool.demand("other");
+        other.set_waiting(1);
+        assert!(other.try_acquire().is_none(), "gone entered first");
+        drop(gone);
+        assert!(other.try_acquire().is_some(), "the slot is not held for a run that left");
     }
 }
