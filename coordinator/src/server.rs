@@ -12,7 +12,6 @@ use cgps_proto::pb::coordinator_server::CoordinatorServer;
 use cgps_proto::pb::worker_registry_server::WorkerRegistryServer;
 use cgps_proto::{MAX_CLIENT_MESSAGE_BYTES, MAX_JOB_MESSAGE_BYTES, serving};
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 
@@ -102,14 +101,12 @@ pub async fn run_coordinator(
         WorkerRegistryServer::new(RegistryApi::new(pool.clone(), settings.heartbeat_interval()))
             .max_decoding_message_size(MAX_CLIENT_MESSAGE_BYTES);
 
+    let tls = settings.tls.as_ref().map(|t| t.acceptor()).transpose()?;
     let mut builder = Server::builder()
         .tcp_nodelay(true)
         .initial_stream_window_size(STREAM_WINDOW_BYTES)
         .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
         .max_frame_size(MAX_FRAME_BYTES);
-    if let Some(tls) = &settings.tls {
-        builder = builder.tls_config(tls.load()?)?;
-    }
     let runs_for_stop = runs.clone();
     let stopping = async move {
         shutdown.await;
@@ -125,10 +122,7 @@ pub async fn run_coordinator(
         .add_service(reflection_v1alpha)
         .add_service(InterceptedService::new(client_api, auth.clone()))
         .add_service(InterceptedService::new(registry_api, auth));
-    let served = serving::serve_with_grace(stopping, SHUTDOWN_GRACE, |signal| {
-        router.serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal)
-    })
-    .await;
+    let served = serving::serve_router(router, listener, tls, stopping, SHUTDOWN_GRACE).await;
     reaper.abort();
     runs.stop_all();
     if let Some(t) = metrics_task {

@@ -7,8 +7,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::TcpListener;
-use tonic::transport::{Certificate, ClientTlsConfig, Identity, ServerTlsConfig};
+use tokio::net::{TcpListener, TcpStream};
+use tokio_rustls::TlsAcceptor;
+use tokio_rustls::server::TlsStream;
+use tonic::transport::{Certificate, ClientTlsConfig, Identity};
 
 /// The server side of TLS: a certificate and key, and optionally a client CA (mTLS).
 #[derive(Debug, Clone)]
@@ -27,15 +29,96 @@ fn read(path: &Path) -> std::io::Result<Vec<u8>> {
 }
 
 impl ServerTlsFiles {
-    /// Loads the files into a tonic server TLS config.
-    pub fn load(&self) -> std::io::Result<ServerTlsConfig> {
-        let identity = Identity::from_pem(read(&self.cert)?, read(&self.key)?);
-        let mut tls = ServerTlsConfig::new().identity(identity);
-        if let Some(ca) = &self.client_ca {
-            tls = tls.client_ca_root(Certificate::from_pem(read(ca)?));
-        }
-        Ok(tls)
+    /// Loads the files into a TLS acceptor that offers HTTP/2 (and, with a client CA, requires
+    /// a client certificate that chains to it).
+    pub fn acceptor(&self) -> std::io::Result<TlsAcceptor> {
+        use tokio_rustls::rustls::pki_types::pem::PemObject as _;
+        use tokio_rustls::rustls::pki_types::{CertificateDer, PrivateKeyDer};
+        use tokio_rustls::rustls::server::WebPkiClientVerifier;
+        use tokio_rustls::rustls::{RootCertStore, ServerConfig};
+        let invalid = |path: &Path, what: &str, e: &dyn std::fmt::Display| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("{}: {what}: {e}", path.display()),
+            )
+        };
+        let certs = |path: &Path| {
+            CertificateDer::pem_slice_iter(&read(path)?)
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| invalid(path, "not a PEM certificate", &e))
+        };
+        let chain = certs(&self.cert)?;
+        let key = PrivateKeyDer::from_pem_slice(&read(&self.key)?)
+            .map_err(|e| invalid(&self.key, "not a PEM private key", &e))?;
+        let builder = ServerConfig::builder();
+        let builder = match &self.client_ca {
+            None => builder.with_no_client_auth(),
+            Some(ca) => {
+                let mut roots = RootCertStore::empty();
+                for cert in certs(ca)? {
+                    roots.add(cert).map_err(|e| invalid(ca, "not a usable CA", &e))?;
+                }
+                let verifier = WebPkiClientVerifier::builder(roots.into())
+                    .build()
+                    .map_err(|e| invalid(ca, "not a usable CA", &e))?;
+                builder.with_client_cert_verifier(verifier)
+            }
+        };
+        let mut config = builder
+            .with_single_cert(chain, key)
+            .map_err(|e| invalid(&self.cert, "certificate and key do not fit", &e))?;
+        config.alpn_protocols = vec![b"h2".to_vec()];
+        Ok(TlsAcceptor::from(Arc::new(config)))
     }
+}
+
+/// How long a client may take to finish its TLS handshake.
+const HANDSHAKE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// The TLS connections to `listener`, for `serve_with_incoming_shutdown`. Each handshake runs
+/// on its own task, so a slow client holds up no other. A failed one is logged at `warn` with
+/// the peer's address and the reason (a client that does not trust the certificate, presents
+/// none where one is required, or speaks plaintext): the operator of a worker that never joins
+/// sees why on this side too.
+pub fn tls_incoming(
+    listener: TcpListener,
+    acceptor: TlsAcceptor,
+) -> tokio_stream::wrappers::ReceiverStream<std::io::Result<TlsStream<TcpStream>>> {
+    let (tx, rx) = tokio::sync::mpsc::channel(64);
+    tokio::spawn(async move {
+        loop {
+            let (tcp, peer) = tokio::select! {
+                () = tx.closed() => return,
+                accepted = listener.accept() => match accepted {
+                    Ok(a) => a,
+                    Err(e) => {
+                        // Out of file descriptors and the like: wait rather than spin.
+                        tracing::warn!(error = %e, "accepting a connection failed");
+                        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                        continue;
+                    }
+                },
+            };
+            let _ = tcp.set_nodelay(true);
+            let (acceptor, tx) = (acceptor.clone(), tx.clone());
+            tokio::spawn(async move {
+                match tokio::time::timeout(HANDSHAKE_TIMEOUT, acceptor.accept(tcp)).await {
+                    Ok(Ok(tls)) => {
+                        let _ = tx.send(Ok(tls)).await;
+                    }
+                    Ok(Err(e)) => {
+                        tracing::warn!(%peer, error = %e, "TLS handshake failed");
+                    }
+                    Err(_) => tracing::warn!(
+                        %peer,
+                        timeout_seconds = HANDSHAKE_TIMEOUT.as_secs(),
+                        "TLS handshake not finished in time"
+                    ),
+                }
+            });
+        }
+    });
+    tokio_stream::wrappers::ReceiverStream::new(rx)
 }
 
 /// A client TLS config trusting the PEM CA at `ca`.
@@ -174,13 +257,36 @@ pub async fn bind(addr: SocketAddr) -> std::io::Result<TcpListener> {
         .map_err(|e| std::io::Error::new(e.kind(), format!("cannot listen on {addr}: {e}")))
 }
 
+/// Serves `router` on `listener` (over TLS with `tls`, through [`tls_incoming`]) until
+/// `stopping` and then at most `grace` longer (see [`serve_with_grace`]).
+pub async fn serve_router(
+    router: tonic::transport::server::Router,
+    listener: TcpListener,
+    tls: Option<TlsAcceptor>,
+    stopping: impl Future<Output = ()> + Send + 'static,
+    grace: std::time::Duration,
+) -> Result<(), tonic::transport::Error> {
+    serve_with_grace(stopping, grace, move |signal| async move {
+        match tls {
+            Some(acceptor) => {
+                router.serve_with_incoming_shutdown(tls_incoming(listener, acceptor), signal).await
+            }
+            None => {
+                let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+                router.serve_with_incoming_shutdown(incoming, signal).await
+            }
+        }
+    })
+    .await
+}
+
 /// Runs a server built by `serve` around a shutdown signal, until it ends or until `grace`
 /// after `stopping` fired, whichever comes first; returning drops the connections still open.
 ///
 /// A graceful shutdown waits for every request in flight, and some never end on their own: a
 /// client's watch stream, or a response to a peer that vanished (its connection half-open
 /// after a network cut). Without the bound, a stopped process waits for its supervisor's kill.
-pub async fn serve_with_grace<F, E>(
+async fn serve_with_grace<F, E>(
     stopping: impl Future<Output = ()> + Send + 'static,
     grace: std::time::Duration,
     serve: impl FnOnce(std::pin::Pin<Box<dyn Future<Output = ()> + Send>>) -> F,

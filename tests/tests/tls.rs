@@ -50,6 +50,31 @@ async fn a_tls_coordinator_trains_with_a_worker_and_a_client_that_trust_its_ca()
         plain.list_runs(pb::ListRunsRequest {}).await.is_err(),
         "plaintext is refused by the TLS port"
     );
+
+    // Both refused handshakes (a client without the CA, a plaintext client) are in the
+    // coordinator's log with the reason and the peer's address.
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let failures = loop {
+        let log = coordinator.proc.log_text();
+        let failures: Vec<String> = log
+            .lines()
+            .filter(|l| l.contains("TLS handshake failed"))
+            .map(str::to_string)
+            .collect();
+        if failures.len() >= 2 || std::time::Instant::now() > deadline {
+            break failures;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert!(failures.len() >= 2, "refused handshakes not logged: {failures:?}");
+    for line in &failures {
+        assert!(line.contains("WARN") && line.contains("\"peer\":\"127.0.0.1:"), "{line}");
+        assert!(line.contains("\"error\":"), "{line}");
+    }
+    // A client that does not trust the certificate hangs up (all the server can know); a
+    // plaintext one sends what is not a TLS record.
+    assert!(failures.iter().any(|l| l.contains("eof")), "{failures:?}");
+    assert!(failures.iter().any(|l| l.contains("InvalidContentType")), "{failures:?}");
 }
 
 /// Mutual TLS: a coordinator that requires client certificates (`--tls-client-ca`) serves a

@@ -14,7 +14,6 @@ use cgps_proto::serving::ServerTlsFiles;
 use cgps_proto::{MAX_JOB_MESSAGE_BYTES, serving};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 
@@ -150,27 +149,20 @@ pub async fn run_worker(
         }
     };
 
+    let tls = settings.tls.as_ref().map(|t| t.acceptor()).transpose().map_err(|e| {
+        WorkerError::Setting { name: "--tls-cert/--tls-key".into(), reason: e.to_string() }
+    })?;
     let mut builder = Server::builder()
         .tcp_nodelay(true)
         .initial_stream_window_size(STREAM_WINDOW_BYTES)
         .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
         .max_frame_size(MAX_FRAME_BYTES);
-    if let Some(tls) = &settings.tls {
-        let config = tls.load().map_err(|e| WorkerError::Setting {
-            name: "--tls-cert/--tls-key".into(),
-            reason: e.to_string(),
-        })?;
-        builder = builder.tls_config(config)?;
-    }
     let router = builder
         .add_service(health_service)
         .add_service(reflection)
         .add_service(reflection_v1alpha)
         .add_service(InterceptedService::new(worker, ServerAuth::new(settings.token.as_deref())));
-    serving::serve_with_grace(drained, SHUTDOWN_GRACE, |signal| {
-        router.serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal)
-    })
-    .await?;
+    serving::serve_router(router, listener, tls, drained, SHUTDOWN_GRACE).await?;
 
     let _ = tokio::time::timeout(Duration::from_secs(5), membership).await;
     if let Some(t) = metrics_task {
