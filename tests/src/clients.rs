@@ -50,6 +50,29 @@ pub async fn watch_all(
     tokio::time::timeout(timeout, collect).await.expect("the run ends in time")
 }
 
+/// Watches `run_id` until its first iteration event (up to two minutes), and returns the
+/// stream, still open.
+pub async fn watch_to_first_iteration(
+    c: &mut CoordinatorClient<AuthChannel>,
+    run_id: &str,
+) -> tonic::Streaming<pb::RunEvent> {
+    let mut stream = c
+        .watch_run(pb::WatchRunRequest { run_id: run_id.into(), from_sequence: 0 })
+        .await
+        .expect("watch")
+        .into_inner();
+    loop {
+        let e = tokio::time::timeout(Duration::from_secs(120), stream.next())
+            .await
+            .expect("an event")
+            .expect("open")
+            .expect("ok");
+        if matches!(e.kind, Some(pb::run_event::Kind::Iteration(_))) {
+            return stream;
+        }
+    }
+}
+
 /// The iteration records among `events`.
 pub fn iterations(events: &[pb::RunEvent]) -> Vec<pb::IterationRecord> {
     events

@@ -25,10 +25,10 @@ use cgps_proto::pb;
 use cgps_testkit::procs::{cgps_bin, free_port, repo};
 use cgps_tests::clients::{
     self, get_run, policy_bits, submit, wait_running, wait_workers, watch_all,
+    watch_to_first_iteration,
 };
 use cgps_tests::{config, prometheus};
 use serde::Deserialize as _;
-use tokio_stream::StreamExt;
 
 const TOKEN: &str = "container-test-token";
 
@@ -337,22 +337,7 @@ async fn the_image_runs_the_stack_and_survives_kills_restarts_and_disconnects() 
     phase("worker kill done");
     // --- the coordinator container stopped and started on its volume, mid-run -------------
     submit(&mut c, "coordinator-restarted", &text).await;
-    let mut stream = c
-        .watch_run(pb::WatchRunRequest { run_id: "coordinator-restarted".into(), from_sequence: 0 })
-        .await
-        .expect("watch")
-        .into_inner();
-    loop {
-        let e = tokio::time::timeout(Duration::from_secs(120), stream.next())
-            .await
-            .expect("an event")
-            .expect("open")
-            .expect("ok");
-        if matches!(e.kind, Some(pb::run_event::Kind::Iteration(_))) {
-            break;
-        }
-    }
-    drop(stream);
+    drop(watch_to_first_iteration(&mut c, "coordinator-restarted").await);
     stack.must(&["stop", "--time", "20", &coordinator]);
     phase("coordinator stopped");
     stack.must(&["start", &coordinator]);

@@ -11,6 +11,7 @@ use cgps_testkit::procs::free_port;
 use cgps_testkit::services::{Coordinator, Worker};
 use cgps_tests::clients::{
     self, get_run, iterations, policy_bits, states, submit, wait_workers, watch_all,
+    watch_to_first_iteration,
 };
 use cgps_tests::config;
 use tokio_stream::StreamExt;
@@ -41,21 +42,7 @@ async fn restart_after_a_checkpoint_resumes_and_ends_bitwise_equal() {
     // Kill the coordinator as soon as the first iteration's event is out: its checkpoint is
     // on disk by then (events are published after their checkpoint).
     submit(&mut c, "restarted", &text).await;
-    let mut stream = c
-        .watch_run(pb::WatchRunRequest { run_id: "restarted".into(), from_sequence: 0 })
-        .await
-        .expect("watch")
-        .into_inner();
-    loop {
-        let e = tokio::time::timeout(Duration::from_secs(120), stream.next())
-            .await
-            .expect("an event")
-            .expect("open")
-            .expect("ok");
-        if matches!(e.kind, Some(pb::run_event::Kind::Iteration(_))) {
-            break;
-        }
-    }
+    let _stream = watch_to_first_iteration(&mut c, "restarted").await;
     coordinator.proc.kill();
     let k = checkpointed_iterations(&data, "restarted");
     assert!((1..3).contains(&k), "killed after iteration {k} of 3");
@@ -120,21 +107,7 @@ async fn sigterm_with_a_watch_stream_open_exits_and_the_run_resumes() {
     let mut c = clients::coordinator(&coordinator.url, None);
     let text = config("swimmer-slow.toml").replace("iterations = 3", "iterations = 200");
     submit(&mut c, "watched", &text).await;
-    let mut stream = c
-        .watch_run(pb::WatchRunRequest { run_id: "watched".into(), from_sequence: 0 })
-        .await
-        .expect("watch")
-        .into_inner();
-    loop {
-        let e = tokio::time::timeout(Duration::from_secs(120), stream.next())
-            .await
-            .expect("an event")
-            .expect("open")
-            .expect("ok");
-        if matches!(e.kind, Some(pb::run_event::Kind::Iteration(_))) {
-            break;
-        }
-    }
+    let mut stream = watch_to_first_iteration(&mut c, "watched").await;
     // Far more than the grace period, far less than a run of 200 iterations.
     assert_eq!(
         coordinator.proc.terminate(Duration::from_secs(30)),
