@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use cgps_core::cgps::{Cgps, IterationRecord, TrajectoryResult};
 use cgps_core::{Problem, Split};
@@ -101,30 +102,47 @@ async fn build_task(handle: &RunHandle) -> Result<Arc<Task>, CoordinatorError> {
 
 /// Line 1 of Algorithm 1, as the task starts its runs ([`cgps_sim::start::start_run`]).
 ///
-/// The start of a long run can take minutes of compute that does not look at the cancel
-/// signal, so the run stops waiting for it when cancelled: the run is cancelled at once and
-/// the start's work, left to finish on its own, is dropped. Each start has its own threads
-/// (as many as the machine's cores) rather than the process-wide pool, so that the operating
-/// system shares the cores between runs starting at once: a small run does not wait behind a
-/// large one's start. The result does not depend on the thread count.
+/// Each start has its own threads (as many as the machine's cores) rather than the
+/// process-wide pool, so that the operating system shares the cores between runs starting at
+/// once: a small run does not wait behind a large one's start. The result does not depend on
+/// the thread count.
+///
+/// A cancel ends the run at once. The start's threads carry the run's cancel flag
+/// ([`cgps_core::cancel`]): its trajectory optimizations and fit stop at their next
+/// iteration, and the threads end with them.
 async fn initialize(handle: &RunHandle, task: &Arc<Task>) -> Result<Cgps, CoordinatorError> {
     let task = task.clone();
     let config = handle.config.cgps.clone();
     let mut cancelled = handle.cancel_signal();
+    let stop = Arc::new(AtomicBool::new(false));
     let span = tracing::Span::current();
-    let start = blocking(move || {
-        let _s = span.enter();
-        let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("cgps-start-{i}"))
-            .build()
-            .map_err(|e| CoordinatorError::Internal(format!("start-up threads: {e}")))?;
-        pool.install(|| start_with_progress(&task, config))
-    });
+    let start = {
+        let stop = stop.clone();
+        blocking(move || {
+            let _s = span.enter();
+            let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(|i| format!("cgps-start-{i}"))
+                .start_handler({
+                    let stop = stop.clone();
+                    move |_| cgps_core::cancel::install(stop.clone())
+                })
+                .build()
+                .map_err(|e| CoordinatorError::Internal(format!("start-up threads: {e}")))?;
+            let started = pool.install(|| start_with_progress(&task, config));
+            if stop.load(Ordering::Relaxed) {
+                tracing::info!("start-up work stopped after the run was cancelled");
+            }
+            started
+        })
+    };
     tokio::select! {
         started = start => started?,
-        _ = cancelled.wait_for(|c| *c) => Err(CoordinatorError::Cancelled),
+        _ = cancelled.wait_for(|c| *c) => {
+            stop.store(true, Ordering::Relaxed);
+            Err(CoordinatorError::Cancelled)
+        }
     }
 }
 

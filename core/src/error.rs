@@ -86,6 +86,9 @@ pub enum CoreError {
         /// What is wrong with it.
         reason: String,
     },
+    /// The computation was cancelled by its owner (see [`crate::cancel`]).
+    #[error("cancelled")]
+    Cancelled,
     /// Reading or writing a file failed.
     #[error("i/o error on {path}: {message}")]
     Io {

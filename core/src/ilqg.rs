@@ -157,6 +157,7 @@ pub fn optimize(
     let mut converged = false;
     let mut iterations = 0;
     while iterations < params.max_iterations {
+        crate::cancel::check()?;
         iterations += 1;
         let lin = linearize::linearize(dynamics, &x, &u, &params.fd, &noise)?;
         let quad = linearize::expand_cost(cost, &x, &u)?;

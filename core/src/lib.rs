@@ -23,6 +23,7 @@
 //! | [`verdict`] | whether a trained policy solves its task, condition by condition |
 //! | [`error`] | [`CoreError`] |
 
+pub mod cancel;
 pub mod cgps;
 pub mod check;
 pub mod cost;

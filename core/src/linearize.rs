@@ -94,7 +94,10 @@ pub fn linearize(
     check::psd("noise", 0, noise)?;
     let steps: Vec<Result<StepModel>> = (0..x.len() - 1)
         .into_par_iter()
-        .map(|t| linearize_step(dynamics, t, &x[t], &u[t], params))
+        // A long horizon's linearization takes seconds: a cancel stops it between steps.
+        .map(|t| {
+            crate::cancel::check().and_then(|()| linearize_step(dynamics, t, &x[t], &u[t], params))
+        })
         .collect();
     let mut parts = LinearDynamicsParts {
         f_x: Vec::with_capacity(steps.len()),

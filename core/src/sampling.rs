@@ -38,6 +38,8 @@ pub fn rollout(
     let mut us = Vec::with_capacity(horizon);
     let mut x = x0.clone();
     for t in 0..horizon {
+        // A long horizon's rollout takes seconds: a cancel stops it between steps.
+        crate::cancel::check()?;
         let u = controller(t, &x);
         check::vector(|| format!("controller output u[{t}]"), &u, m)?;
         if t + 1 < horizon {

@@ -1,6 +1,6 @@
 //! A run still in its start-up (the initial trajectories, minutes of compute for a long walker
-//! horizon) is cancelled at once, and a small run submitted beside it starts and finishes
-//! while that start-up's work still runs: the start-ups share the cores.
+//! horizon) is cancelled at once, its start-up's compute stops within seconds, and a small run
+//! submitted beside it starts and finishes.
 
 use std::io::Write as _;
 use std::time::{Duration, Instant};
@@ -39,7 +39,21 @@ async fn a_starting_run_is_cancelled_at_once_and_does_not_hold_up_another() {
     assert_eq!(reply.state, pb::RunState::Cancelled as i32, "the reply is the state it led to");
     assert!(took < Duration::from_secs(1), "cancelled in {took:?}");
 
-    // The long start-up's work goes on for minutes; a small run starts and ends meanwhile.
+    // The long start-up's compute stops too: its threads see the run's cancel flag.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !coordinator.proc.log_text().contains("start-up work stopped after the run was cancelled")
+    {
+        assert!(
+            Instant::now() < deadline,
+            "the start-up's compute still runs 20 s after the cancel"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let stopped = asked.elapsed();
+    let _ =
+        writeln!(std::io::stderr().lock(), "start-up compute stopped {stopped:?} after the cancel");
+
+    // A small run starts and ends.
     let started = Instant::now();
     submit(&mut c, "small", &config("swimmer-tiny.toml")).await;
     let events = watch_all(&mut c, "small", 0, Duration::from_secs(120)).await;
@@ -48,8 +62,8 @@ async fn a_starting_run_is_cancelled_at_once_and_does_not_hold_up_another() {
     assert!(started.elapsed() < Duration::from_secs(90), "took {:?}", started.elapsed());
     assert_eq!(get_run(&mut c, "long").await.state, pb::RunState::Cancelled as i32);
 
-    // The coordinator's peak memory so far, with the long start-up still at work beside the
-    // finished small run, stays under the admission estimate of the two runs together.
+    // The coordinator's peak memory so far, with the long start-up's and the small run's
+    // work, stays under the admission estimate of the two runs together.
     let status = std::fs::read_to_string(format!("/proc/{}/status", coordinator.proc.pid()))
         .expect("the coordinator's /proc status");
     let peak_kib: usize = status

@@ -150,5 +150,8 @@ fn check_shapes(policy: &GaussianMlpPolicy, data: &FitData) -> Result<()> {
 }
 
 fn solver_error(e: argmin::core::Error) -> CoreError {
+    if crate::cancel::requested() {
+        return CoreError::Cancelled;
+    }
     CoreError::NoConvergence { solver: "policy fit L-BFGS".into(), reason: e.to_string() }
 }

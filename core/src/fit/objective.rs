@@ -199,6 +199,7 @@ impl CostFunction for Borrowed<'_> {
     type Output = f64;
 
     fn cost(&self, theta: &Vec<f64>) -> Result<f64, ArgminError> {
+        not_cancelled()?;
         Ok(self.0.evaluate(theta).0)
     }
 }
@@ -208,6 +209,13 @@ impl Gradient for Borrowed<'_> {
     type Gradient = Vec<f64>;
 
     fn gradient(&self, theta: &Vec<f64>) -> Result<Vec<f64>, ArgminError> {
+        not_cancelled()?;
         Ok(self.0.evaluate(theta).1)
     }
+}
+
+/// Ends the solve at its next evaluation once the thread's cancel flag is raised
+/// ([`crate::cancel`]); the fit reports it as `Cancelled`.
+fn not_cancelled() -> Result<(), ArgminError> {
+    if crate::cancel::requested() { Err(ArgminError::msg("cancelled")) } else { Ok(()) }
 }

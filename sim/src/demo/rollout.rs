@@ -30,6 +30,7 @@ pub fn demo_rollout(task: &Task, split: Split, i: usize, horizon: usize) -> Resu
     let mut x = vec![task.initial(split, i)?.mean().clone()];
     let mut u = Vec::with_capacity(horizon);
     for t in 0..horizon {
+        cgps_core::cancel::check()?;
         let ut = controller.action(&x[t]);
         if t + 1 < horizon {
             let next = dynamics.try_step(t, &x[t], &ut)?;
