@@ -16,6 +16,7 @@ mod common;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::checkpoint;
 use cgps_core::cgps::{Cgps, CgpsConfig};
 use cgps_core::policy::PolicyConfig;
@@ -50,7 +51,7 @@ fn main() {
             let start = Instant::now();
             let jobs = cgps.jobs().expect("jobs");
             let made = start.elapsed().as_secs_f64();
-            let results = scheduler.run_jobs("bench", &spec, jobs, &mut cancel).await.expect("jobs ran");
+            let results = scheduler.run_jobs("bench", &spec, jobs, &mut cancel, &JobBoard::default()).await.expect("jobs ran");
             let wall = start.elapsed().as_secs_f64();
             jobs_phase = jobs_phase.min(wall);
             assert_eq!(results.len(), CONDITIONS);

@@ -27,6 +27,7 @@ use std::time::{Duration, Instant};
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
+use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_core::cgps::{TrajectoryResult, ValidJob};
 use cgps_proto::pb;
@@ -212,7 +213,7 @@ async fn measure(scheduler: &Scheduler, pids: &[String]) -> Measured {
         let faults_start = minor_faults();
         let start = Instant::now();
         let results =
-            scheduler.run_jobs("bench", &spec, vec![job], &mut cancel).await.expect("job ran");
+            scheduler.run_jobs("bench", &spec, vec![job], &mut cancel, &JobBoard::default()).await.expect("job ran");
         times.push(start.elapsed().as_secs_f64());
         if k as usize >= WARM_UP {
             for ((sum, p), start) in cpu.iter_mut().zip(pids).zip(&cpu_start) {

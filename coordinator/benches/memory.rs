@@ -13,6 +13,7 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
+use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::checkpoint;
 use cgps_core::cgps::{Cgps, CgpsConfig, Evaluation};
 use cgps_core::policy::PolicyConfig;
@@ -41,7 +42,7 @@ fn main() {
         let mut phases = Vec::new();
         for k in 0..2 {
             let jobs = cgps.jobs().expect("jobs");
-            let results = scheduler.run_jobs("bench", &spec, jobs, &mut cancel).await.expect("jobs ran");
+            let results = scheduler.run_jobs("bench", &spec, jobs, &mut cancel, &JobBoard::default()).await.expect("jobs ran");
             phases.push((format!("iteration {k}: jobs and results"), peak_rss_mib()));
             cgps = tokio::task::spawn_blocking(move || {
                 cgps.apply_results(results).expect("results");

@@ -282,7 +282,7 @@ async fn iterate(
                 };
                 match ctx
                     .scheduler
-                    .run_jobs(&handle.id, &spec, jobs, &mut cancel)
+                    .run_jobs(&handle.id, &spec, jobs, &mut cancel, &handle.jobs)
                     .instrument(span.clone())
                     .await
                 {
@@ -316,7 +316,7 @@ async fn iterate(
                 let (written, ran) = tokio::join!(
                     checkpointed,
                     ctx.scheduler
-                        .run_jobs(&handle.id, &spec, jobs, &mut cancel)
+                        .run_jobs(&handle.id, &spec, jobs, &mut cancel, &handle.jobs)
                         .instrument(next_span.clone())
                 );
                 let c = match written {

@@ -16,16 +16,20 @@
 //! | [`run`] | [`RunHandle`]: one run's shared status, events and cancel signal |
 //! | [`driver`] | the loop that drives one run through its iterations |
 //! | [`registry`] | [`RunRegistry`]: all runs, submission, resumption after a restart |
+//! | [`jobs`] | [`JobBoard`](jobs::JobBoard): the current iteration's jobs, for the dashboard |
 //! | [`api`] | the `Coordinator` and `WorkerRegistry` gRPC services |
+//! | [`dashboard`] | the web dashboard and `/metrics` on the HTTP port |
 //! | [`metrics`] | the coordinator's Prometheus metrics |
 //! | [`server`] | [`run_coordinator`]: the whole coordinator process |
 //! | [`error`] | [`CoordinatorError`] |
 
 pub mod api;
 pub mod checkpoint;
+pub mod dashboard;
 pub mod driver;
 pub mod error;
 pub mod events;
+pub mod jobs;
 pub mod metrics;
 pub mod registry;
 pub mod run;

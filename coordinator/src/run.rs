@@ -4,16 +4,19 @@
 //! from 0 without gaps, and an event is published only after the checkpoint that contains
 //! it is on disk, so a client that saw iteration k's event knows a restart resumes after k.
 
-use std::sync::{Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
 
 use cgps_core::cgps::Cgps;
 use cgps_core::policy::GaussianMlpPolicy;
 use cgps_core::verdict::Verdict;
 use cgps_proto::pb;
-use tokio::sync::watch;
+use tokio::sync::{mpsc, watch};
+use tokio_stream::wrappers::ReceiverStream;
 
 use crate::checkpoint::{CHECKPOINT_VERSION, Checkpoint};
 use crate::events::{EventKind, RunEvent, RunState, now_ms};
+use crate::jobs::JobBoard;
 use crate::run_config::RunConfig;
 
 /// The mutable part of a run.
@@ -51,6 +54,8 @@ pub struct RunHandle {
     pub config_toml: String,
     /// Submission time, ms since the Unix epoch.
     pub created_unix_ms: u64,
+    /// The current iteration's jobs.
+    pub jobs: JobBoard,
     // A std mutex: held only to copy or append, never across an await.
     status: Mutex<RunStatus>,
     events_len: watch::Sender<u64>,
@@ -68,6 +73,7 @@ impl RunHandle {
             config,
             config_toml,
             created_unix_ms,
+            jobs: JobBoard::default(),
             status: Mutex::new(status),
             events_len,
             cancel,
@@ -169,6 +175,54 @@ impl RunHandle {
     /// Asks the driver to stop the run.
     pub fn cancel(&self) {
         self.cancel.send_replace(true);
+    }
+
+    /// Cancels the run unless it has ended, and waits up to `wait` for it to stop, so that
+    /// the caller can answer with the state the cancel leads to rather than the one it
+    /// interrupts: a run between or inside job rounds stops within moments; one busy with
+    /// work that does not look at the signal (its start-up) stops when that work ends.
+    pub async fn cancel_and_wait(&self, wait: Duration) {
+        if self.state().is_terminal() {
+            return;
+        }
+        self.cancel();
+        let mut changed = self.subscribe();
+        let stopped = async {
+            while !self.state().is_terminal() {
+                if changed.changed().await.is_err() {
+                    break;
+                }
+            }
+        };
+        let _ = tokio::time::timeout(wait, stopped).await;
+    }
+
+    /// The run's events from sequence `from` on: the stored history, then each new event
+    /// as it is published, ending after the last event of a run that has ended (or when the
+    /// receiver is dropped). `WatchRun` and the dashboard's event stream both read this.
+    pub fn follow(self: Arc<Self>, from: u64) -> ReceiverStream<RunEvent> {
+        let (tx, rx) = mpsc::channel(64);
+        tokio::spawn(async move {
+            let mut changed = self.subscribe();
+            let mut next = from;
+            loop {
+                changed.borrow_and_update();
+                let (events, ended) = self.events_from(next);
+                for e in events {
+                    next = e.sequence + 1;
+                    if tx.send(e).await.is_err() {
+                        return; // the reader went away
+                    }
+                }
+                if ended && self.events_from(next).0.is_empty() {
+                    return;
+                }
+                if changed.changed().await.is_err() {
+                    return;
+                }
+            }
+        });
+        ReceiverStream::new(rx)
     }
 
     /// Turns true when the run is cancelled.

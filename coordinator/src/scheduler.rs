@@ -17,6 +17,7 @@ use tonic::Code;
 use tracing::Instrument;
 
 use crate::error::CoordinatorError;
+use crate::jobs::{JobBoard, JobState};
 use crate::metrics::Metrics;
 use crate::workers::{Lease, WorkerPool};
 
@@ -66,14 +67,19 @@ impl Scheduler {
     ///
     /// Waits for workers when none is free. Returns early with `Cancelled` when `cancel`
     /// turns true, or `JobFailed` on an application error or when a job runs out of attempts.
+    /// `board` shows where each job stands meanwhile.
     pub async fn run_jobs(
         &self,
         run_id: &str,
         task_spec_json: &Arc<String>,
         jobs: Vec<ValidJob>,
         cancel: &mut watch::Receiver<bool>,
+        board: &JobBoard,
     ) -> Result<Vec<TrajectoryResult>, CoordinatorError> {
         let jobs: Vec<Arc<ValidJob>> = jobs.into_iter().map(Arc::new).collect();
+        if let Some(first) = jobs.first() {
+            board.start(first.iteration, jobs.iter().map(|j| j.condition));
+        }
         let mut results: Vec<Option<TrajectoryResult>> = vec![None; jobs.len()];
         let mut remaining = jobs.len();
         let mut queue: VecDeque<(usize, u32)> = (0..jobs.len()).map(|i| (i, 0)).collect();
@@ -85,14 +91,17 @@ impl Scheduler {
             while let Some(&(idx, attempt)) = queue.front() {
                 let Some(lease) = self.pool.try_acquire() else { break };
                 queue.pop_front();
+                board.set(idx, attempt, Some(&lease.worker_id), JobState::Running);
+                let worker = lease.worker_id.clone();
                 in_flight.push(
                     self.attempt(lease, run_id, task_spec_json.clone(), jobs[idx].clone(), attempt)
-                        .map_idx(idx, attempt),
+                        .map_idx(idx, attempt, worker),
                 );
             }
             tokio::select! {
-                Some((idx, attempt, outcome)) = in_flight.next(), if !in_flight.is_empty() => {
+                Some((idx, attempt, worker, outcome)) = in_flight.next(), if !in_flight.is_empty() => {
                     let job = &jobs[idx];
+                    self.pool.tally(&worker, matches!(outcome, Outcome::Done(_)));
                     match outcome {
                         Outcome::Done(result) if results[idx].is_some() => {
                             self.metrics.results_dropped.inc();
@@ -105,24 +114,26 @@ impl Scheduler {
                                 "result for iteration {} condition {} answered the job of iteration {} condition {}",
                                 result.iteration, result.condition, job.iteration, job.condition
                             );
-                            if let Some(e) = self.requeue(&mut queue, idx, attempt, job, message) {
+                            if let Some(e) = self.requeue(&mut queue, idx, attempt, job, message, board) {
                                 return Err(e);
                             }
                         }
                         Outcome::Done(result) => {
                             results[idx] = Some(*result);
                             remaining -= 1;
+                            board.set(idx, attempt, None, JobState::Done);
                         }
                         Outcome::Retry(message) => {
                             if results[idx].is_some() {
                                 continue;
                             }
-                            if let Some(e) = self.requeue(&mut queue, idx, attempt, job, message) {
+                            if let Some(e) = self.requeue(&mut queue, idx, attempt, job, message, board) {
                                 return Err(e);
                             }
                         }
                         Outcome::Fatal(message) => {
                             self.metrics.jobs_failed.inc();
+                            board.set(idx, attempt, None, JobState::Failed);
                             return Err(CoordinatorError::JobFailed { iteration: job.iteration, condition: job.condition, message });
                         }
                     }
@@ -147,9 +158,11 @@ impl Scheduler {
         attempt: u32,
         job: &TrajectoryJob,
         message: String,
+        board: &JobBoard,
     ) -> Option<CoordinatorError> {
         if attempt + 1 >= self.max_attempts {
             self.metrics.jobs_failed.inc();
+            board.set(idx, attempt, None, JobState::Failed);
             return Some(CoordinatorError::JobFailed {
                 iteration: job.iteration,
                 condition: job.condition,
@@ -159,6 +172,7 @@ impl Scheduler {
         tracing::warn!(condition = job.condition, attempt, %message, "job attempt failed; re-dispatching");
         self.metrics.jobs_retried.inc();
         queue.push_back((idx, attempt + 1));
+        board.retry(idx, attempt + 1, &message);
         None
     }
 
@@ -290,14 +304,15 @@ async fn cancelled(cancel: &mut watch::Receiver<bool>) {
     }
 }
 
-/// Tags an attempt's outcome with its job index and attempt number.
+/// Tags an attempt's outcome with its job index, attempt number and worker.
 trait MapIdx: std::future::Future<Output = Outcome> + Sized {
     fn map_idx(
         self,
         idx: usize,
         attempt: u32,
-    ) -> impl std::future::Future<Output = (usize, u32, Outcome)> {
-        async move { (idx, attempt, self.await) }
+        worker: String,
+    ) -> impl std::future::Future<Output = (usize, u32, String, Outcome)> {
+        async move { (idx, attempt, worker, self.await) }
     }
 }
 

@@ -1,5 +1,5 @@
 //! The whole coordinator process: gRPC (client API, worker registry, health, reflection),
-//! `/metrics`, the heartbeat reaper, and resumption of unfinished runs.
+//! the dashboard and `/metrics`, the heartbeat reaper, and resumption of unfinished runs.
 
 use std::future::Future;
 use std::sync::Arc;
@@ -17,6 +17,7 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 
 use crate::api::{CoordinatorApi, RegistryApi};
+use crate::dashboard::{self, Dashboard};
 use crate::driver::DriverContext;
 use crate::error::CoordinatorError;
 use crate::metrics::Metrics;
@@ -25,14 +26,14 @@ use crate::scheduler::Scheduler;
 use crate::settings::CoordinatorSettings;
 use crate::workers::WorkerPool;
 
-/// Runs a coordinator on `listener` (and `/metrics` on `metrics_listener`) until `shutdown`
-/// resolves. On start it resumes every unfinished run found under the data dir. On shutdown
+/// Runs a coordinator on `listener` (and the dashboard and `/metrics` on `http_listener`)
+/// until `shutdown` resolves. On start it resumes every unfinished run found under the data dir. On shutdown
 /// health turns NOT_SERVING, run drivers stop (their runs resume from their last checkpoint
 /// on the next start) and in-flight calls finish.
 pub async fn run_coordinator(
     settings: CoordinatorSettings,
     listener: TcpListener,
-    metrics_listener: Option<TcpListener>,
+    http_listener: Option<TcpListener>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), CoordinatorError> {
     std::fs::create_dir_all(&settings.data_dir)?;
@@ -74,12 +75,18 @@ pub async fn run_coordinator(
         })
     };
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let metrics_task = metrics_listener.map(|l| {
-        let m = metrics.clone();
+    let auth = ServerAuth::new(settings.token.as_deref());
+    let http_task = http_listener.map(|l| {
+        let dashboard = Dashboard::new(runs.clone(), pool.clone(), metrics.clone(), auth.clone());
         let mut stop = stop_rx.clone();
-        tokio::spawn(serving::serve_metrics(l, Arc::new(move || m.render()), async move {
-            let _ = stop.wait_for(|s| *s).await;
-        }))
+        tokio::spawn(async move {
+            let stopped = async move {
+                let _ = stop.wait_for(|s| *s).await;
+            };
+            if let Err(e) = dashboard::serve(l, dashboard, stopped).await {
+                tracing::error!(error = %e, "the dashboard's HTTP server stopped");
+            }
+        })
     });
 
     let (health, health_service) = serving::health().await;
@@ -90,7 +97,6 @@ pub async fn run_coordinator(
         |e: serving::ReflectionError| CoordinatorError::Internal(format!("reflection: {e}"));
     let reflection = serving::reflection_v1(&services).map_err(reflection_error)?;
     let reflection_v1alpha = serving::reflection_v1alpha(&services).map_err(reflection_error)?;
-    let auth = ServerAuth::new(settings.token.as_deref());
     let client_api = CoordinatorServer::new(CoordinatorApi::new(runs.clone()))
         .max_decoding_message_size(MAX_CLIENT_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_JOB_MESSAGE_BYTES);
@@ -125,7 +131,7 @@ pub async fn run_coordinator(
         .await;
     reaper.abort();
     runs.stop_all();
-    if let Some(t) = metrics_task {
+    if let Some(t) = http_task {
         t.abort();
     }
     served?;

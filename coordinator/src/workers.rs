@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use cgps_proto::client::{self, AuthChannel, ClientOptions};
 use cgps_proto::pb::worker_client::WorkerClient;
+use serde::Serialize;
 use tokio::sync::watch;
 
 use crate::metrics::Metrics;
@@ -32,10 +33,41 @@ struct Entry {
 pub struct WorkerPool {
     // A std mutex: it guards a small map and is never held across an await.
     workers: Mutex<HashMap<String, Entry>>,
+    // Jobs done and failed per worker id, kept across re-registrations (a std mutex, as above).
+    tallies: Mutex<HashMap<String, Tally>>,
     next_generation: Mutex<u64>,
     changed: watch::Sender<u64>,
     options: ClientOptions,
     metrics: Arc<Metrics>,
+}
+
+/// Job attempts a worker has answered, as the scheduler counted them.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Tally {
+    /// Attempts that returned a result.
+    pub done: u64,
+    /// Attempts that failed (an error, a deadline, the worker lost mid-job).
+    pub failed: u64,
+}
+
+/// A registered worker, as the dashboard shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct WorkerView {
+    /// The worker's id.
+    pub id: String,
+    /// The URL jobs are sent to.
+    pub url: String,
+    /// Job slots.
+    pub slots: usize,
+    /// Jobs this coordinator has running there.
+    pub running: usize,
+    /// Whether it takes new jobs (false while it drains).
+    pub accepting: bool,
+    /// Seconds since its last heartbeat (or registration).
+    pub last_heartbeat_seconds: f64,
+    /// Its attempts so far.
+    #[serde(flatten)]
+    pub tally: Tally,
 }
 
 /// One job slot on one worker; dropping it frees the slot.
@@ -110,6 +142,7 @@ impl WorkerPool {
         let (changed, _) = watch::channel(0);
         Arc::new(Self {
             workers: Mutex::new(HashMap::new()),
+            tallies: Mutex::new(HashMap::new()),
             next_generation: Mutex::new(0),
             changed,
             options,
@@ -223,6 +256,38 @@ impl WorkerPool {
             self.bump();
         }
         gone
+    }
+
+    /// Counts an attempt `worker_id` answered, a result (`done`) or a failure.
+    pub fn tally(&self, worker_id: &str, done: bool) {
+        let mut t = self.tallies.lock().unwrap_or_else(|p| p.into_inner());
+        let t = t.entry(worker_id.to_string()).or_default();
+        if done {
+            t.done += 1;
+        } else {
+            t.failed += 1;
+        }
+    }
+
+    /// Every registered worker, by id.
+    pub fn views(&self) -> Vec<WorkerView> {
+        let tallies = self.tallies.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let now = Instant::now();
+        let mut v: Vec<WorkerView> = self
+            .lock()
+            .iter()
+            .map(|(id, e)| WorkerView {
+                id: id.clone(),
+                url: e.url.clone(),
+                slots: e.max_jobs,
+                running: e.running,
+                accepting: e.accepting && !e.full,
+                last_heartbeat_seconds: now.duration_since(e.last_seen).as_secs_f64(),
+                tally: tallies.get(id).copied().unwrap_or_default(),
+            })
+            .collect();
+        v.sort_by(|a, b| a.id.cmp(&b.id));
+        v
     }
 
     /// Registered workers.

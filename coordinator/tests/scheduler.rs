@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
+use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::CoordinatorError;
 use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
@@ -137,7 +138,7 @@ async fn results_come_back_one_per_condition_sorted() {
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let jobs = (0..5).map(job).collect();
     let results =
-        scheduler.run_jobs("r", &Arc::new("{}".into()), jobs, &mut cancel).await.expect("results");
+        scheduler.run_jobs("r", &Arc::new("{}".into()), jobs, &mut cancel, &JobBoard::default()).await.expect("results");
     assert_eq!(results.iter().map(|r| r.condition).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
     assert_eq!(runner.calls.load(Ordering::SeqCst), 5);
     assert_eq!(scheduler.metrics.jobs_dispatched.get(), 5);
@@ -149,7 +150,7 @@ async fn an_application_error_fails_the_run_without_a_retry() {
     let (scheduler, runner, _stop) = setup(Answer::InvalidTask, 1).await;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let e = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect_err("fails");
     let CoordinatorError::JobFailed { condition, message, .. } = e else {
@@ -167,7 +168,7 @@ async fn a_result_for_another_key_is_dropped_and_the_job_redispatched() {
     let (scheduler, runner, _stop) = setup(Answer::WrongIteration, 1).await;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let e = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect_err("fails");
     assert!(e.to_string().contains("gave up after 3 attempts"), "{e}");
@@ -181,7 +182,7 @@ async fn cancel_stops_waiting_for_workers() {
     let (scheduler, _runner, _stop) = setup(Answer::Echo, 0).await;
     let (cancel_tx, mut cancel) = tokio::sync::watch::channel(false);
     let spec = Arc::new(String::from("{}"));
-    let run = scheduler.run_jobs("r", &spec, vec![job(0)], &mut cancel);
+    let run = scheduler.run_jobs("r", &spec, vec![job(0)], &mut cancel, &JobBoard::default());
     let canceller = async {
         tokio::time::sleep(Duration::from_millis(100)).await;
         let _ = cancel_tx.send(true);
@@ -224,7 +225,7 @@ async fn a_worker_busy_with_a_dead_coordinators_job_is_waited_for() {
     });
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let results = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect("the job runs once the orphan has finished");
     heartbeats.abort();
@@ -256,7 +257,7 @@ async fn an_address_that_is_not_a_worker_is_dropped_and_its_job_runs_elsewhere()
     scheduler.pool.register("a-not-a-worker", &not_a_worker().await, 4).expect("register");
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let results = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0), job(1)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0), job(1)], &mut cancel, &JobBoard::default())
         .await
         .expect("the run goes on without the bad address");
     assert_eq!(results.len(), 2);
@@ -273,7 +274,7 @@ async fn a_job_past_its_deadline_is_retried_without_dropping_the_worker() {
     scheduler.max_attempts = 1;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let e = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect_err("out of attempts");
     assert!(matches!(e, CoordinatorError::JobFailed { .. }), "{e}");

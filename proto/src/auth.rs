@@ -24,14 +24,31 @@ impl ServerAuth {
         Self { token: token.map(|t| Arc::from(t.as_bytes())) }
     }
 
+    /// Whether a token is required.
+    pub fn required(&self) -> bool {
+        self.token.is_some()
+    }
+
+    /// Whether `given` is the token, compared in constant time; anything is accepted when
+    /// no token is configured. The HTTP dashboard checks its cookie and bearer header here too.
+    pub fn accepts(&self, given: &[u8]) -> bool {
+        self.token.as_ref().is_none_or(|expected| bool::from(given.ct_eq(expected)))
+    }
+
+    /// Whether an `authorization` header value is `Bearer <token>`.
+    pub fn accepts_bearer(&self, header: &[u8]) -> bool {
+        self.accepts(header.strip_prefix(b"Bearer ").unwrap_or(b""))
+    }
+
     /// Checks a request's metadata.
     pub fn check<T>(&self, request: &Request<T>) -> Result<(), Status> {
-        let Some(expected) = &self.token else { return Ok(()) };
+        if !self.required() {
+            return Ok(());
+        }
         let Some(value) = request.metadata().get("authorization") else {
             return Err(Status::unauthenticated("missing authorization metadata (Bearer token)"));
         };
-        let given = value.as_bytes().strip_prefix(b"Bearer ").unwrap_or(b"");
-        if bool::from(given.ct_eq(expected)) {
+        if self.accepts_bearer(value.as_bytes()) {
             Ok(())
         } else {
             Err(Status::unauthenticated("wrong bearer token"))

@@ -18,8 +18,10 @@ pub struct Args {
     /// gRPC address (client API, worker registry, health, reflection).
     #[arg(long, default_value = "0.0.0.0:50051")]
     pub listen: SocketAddr,
-    /// Prometheus `/metrics` address.
-    #[arg(long, default_value = "0.0.0.0:9100")]
+    /// HTTP address of the web dashboard (at /) and Prometheus `/metrics`. Loopback only by
+    /// default: give an outside address (e.g. 0.0.0.0:9100 for a scraper) to open it
+    /// further; the dashboard's data and actions then need the token, /metrics does not.
+    #[arg(long, visible_alias = "dashboard-listen", default_value = "127.0.0.1:9100")]
     pub metrics_listen: SocketAddr,
     /// Where checkpoints live.
     #[arg(long, env = "CGPS_DATA_DIR", default_value = "./cgps-data")]
@@ -106,7 +108,7 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let listener = serving::bind(args.listen).await?;
     let metrics = serving::bind(args.metrics_listen).await?;
-    tracing::info!(grpc = %listener.local_addr()?, metrics = %metrics.local_addr()?, "coordinator listening");
+    tracing::info!(grpc = %listener.local_addr()?, metrics = %metrics.local_addr()?, dashboard = %format!("http://{}/", metrics.local_addr()?), "coordinator listening");
     let result =
         run_coordinator(settings, listener, Some(metrics), crate::shutdown::signal()).await;
     telemetry.shutdown().await;

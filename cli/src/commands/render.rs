@@ -5,12 +5,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use cgps_coordinator::RunConfig;
-use cgps_core::cgps::{policy_rollout, rollout_cost};
+use cgps_core::Split;
 use cgps_core::policy::GaussianMlpPolicy;
-use cgps_core::{Problem, Split};
 use cgps_sim::Task;
-use cgps_sim::render::{RenderOptions, Strip, filmstrip, filmstrip_animated};
-use nalgebra::DVector;
+use cgps_sim::render::render_policy;
 
 /// Roll out a policy's mean (noise removed) on every condition of a run config's task and
 /// write, per split, a filmstrip still and an animated SVG, one row per condition with its
@@ -31,18 +29,9 @@ pub struct Args {
     pub tag: String,
 }
 
-/// One condition's rollout and what its row says.
-struct Drawn {
-    name: String,
-    states: Vec<DVector<f64>>,
-    cost: f64,
-    warning: Option<String>,
-}
-
 /// Writes `<out>/renders/<tag>-<split>.svg` (the filmstrip) and `<tag>-<split>-animated.svg`
-/// for the training and (if any) held-out conditions, `<split>` being `train` or `test`. A
-/// condition whose rollout fails is drawn at its initial state, marked "rollout failed".
-/// Blocking (simulates every rollout).
+/// for the training and (if any) held-out conditions, `<split>` being `train` or `test`
+/// ([`render_policy`]). Blocking (simulates every rollout).
 pub fn render_all(
     task: &Task,
     policy: &GaussianMlpPolicy,
@@ -51,70 +40,19 @@ pub fn render_all(
 ) -> anyhow::Result<Vec<PathBuf>> {
     let dir = out.join("renders");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let options = RenderOptions { seconds_per_state: task.dt(), ..RenderOptions::default() };
     let mut written = Vec::new();
-    for (split, file_name, row_name) in
-        [(Split::Train, "train", "train"), (Split::Test, "test", "held-out")]
-    {
-        let n = task.num_conditions(split);
-        if n == 0 {
-            continue;
-        }
-        let drawn: Vec<Drawn> =
-            (0..n).map(|i| roll_out(task, policy, split, i, row_name)).collect();
-        let dynamics: Vec<_> = (0..n)
-            .map(|i| task.dynamics(split, i))
-            .collect::<Result<_, _>>()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let strips: Vec<Strip<'_>> = drawn
-            .iter()
-            .zip(&dynamics)
-            .map(|(d, dynamics)| Strip {
-                name: d.name.clone(),
-                states: &d.states,
-                terrain: dynamics.terrain(),
-                push: dynamics.push().copied(),
-                cost: Some(d.cost),
-                warning: d.warning.clone(),
-            })
-            .collect();
-        let still = filmstrip(task.model(), &strips, &options)
-            .map_err(|e| anyhow::anyhow!("render: {e}"))?;
-        let animated = filmstrip_animated(task.model(), &strips, &options)
-            .map_err(|e| anyhow::anyhow!("render: {e}"))?;
-        for (suffix, svg) in [("", still), ("-animated", animated)] {
+    for r in render_policy(task, policy).map_err(|e| anyhow::anyhow!("render: {e}"))? {
+        let file_name = match r.split {
+            Split::Train => "train",
+            Split::Test => "test",
+        };
+        for (suffix, svg) in [("", r.still), ("-animated", r.animated)] {
             let path = dir.join(format!("{tag}-{file_name}{suffix}.svg"));
             std::fs::write(&path, svg).with_context(|| format!("writing {}", path.display()))?;
             written.push(path);
         }
     }
     Ok(written)
-}
-
-/// The policy's mean rollout on condition `i`, its cost (as `cgps eval` reports it) and, if
-/// it fell or failed, the warning its row shows.
-fn roll_out(
-    task: &Task,
-    policy: &GaussianMlpPolicy,
-    split: Split,
-    i: usize,
-    row_name: &str,
-) -> Drawn {
-    let rollout = policy_rollout(task, split, i, policy);
-    let cost = rollout_cost(task, split, i, &rollout);
-    let name = format!("{row_name} {i}");
-    match rollout {
-        Ok((states, actions)) => {
-            let fell = task.success(split, i, &states, &actions).is_ok_and(|r| r.fell);
-            Drawn { name, states, cost, warning: fell.then(|| "fell".to_string()) }
-        }
-        Err(e) => Drawn {
-            name,
-            states: vec![task.condition(split, i).initial.mean().clone()],
-            cost,
-            warning: Some(format!("rollout failed: {e}")),
-        },
-    }
 }
 
 /// Renders and prints the files written.
@@ -137,6 +75,7 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
+    use cgps_core::Problem;
     use cgps_core::policy::PolicyConfig;
     use cgps_core::rng::{StreamPurpose, stream};
     use cgps_sim::{ConditionSpec, TaskSpec};

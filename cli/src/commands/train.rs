@@ -44,6 +44,10 @@ pub struct Args {
     /// Log line format (logs go to stderr; RUST_LOG filters, default warn).
     #[arg(long, env = "CGPS_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
+    /// HTTP address of the live web dashboard (and /metrics); port 0 picks a free port. The
+    /// address is printed at start.
+    #[arg(long, default_value = "127.0.0.1:0")]
+    pub dashboard_listen: std::net::SocketAddr,
     /// No progress bar (one line per iteration only).
     #[arg(long)]
     pub no_progress: bool,
@@ -70,8 +74,10 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     let coordinator_url = format!("http://{}", listener.local_addr()?);
     let settings =
         CoordinatorSettings { data_dir: out.join("checkpoints"), ..CoordinatorSettings::default() };
+    let http = cgps_proto::serving::bind(args.dashboard_listen).await?;
+    let dashboard = format!("http://{}/", http.local_addr()?);
     let coordinator =
-        tokio::spawn(run_coordinator(settings, listener, None, stopped(stop_rx.clone())));
+        tokio::spawn(run_coordinator(settings, listener, Some(http), stopped(stop_rx.clone())));
 
     let runner = Arc::new(SimRunner::new());
     let n_workers = args.workers.unwrap_or_else(crate::commands::worker::cores).max(1);
@@ -113,6 +119,7 @@ pub async fn run(args: Args) -> anyhow::Result<ExitCode> {
     // A hidden bar prints nothing, so without the bar the lines go straight to stdout.
     let say = |line: String| if bar.is_hidden() { println!("{line}") } else { bar.println(line) };
     say(format!("run {submitted}: {} -> {}", args.config.display(), out.display()));
+    say(format!("dashboard: {dashboard}#/run/{submitted}"));
     let render_every = config.output.render_every;
     let mut write_error = None;
     // Renders every few iterations happen beside the event stream, so a slow render never

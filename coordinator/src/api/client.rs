@@ -6,8 +6,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use cgps_proto::limits::MAX_CONFIG_BYTES;
 use cgps_proto::pb::{self, coordinator_server::Coordinator};
 use cgps_proto::status::invalid_argument;
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::ReceiverStream;
+use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status};
 
 use crate::events::now_ms;
@@ -35,8 +34,9 @@ impl CoordinatorApi {
     }
 }
 
-/// How long `CancelRun` waits for the run to stop before it answers.
-const CANCEL_REPLY_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+/// How long `CancelRun` (and the dashboard's cancel) waits for the run to stop before it
+/// answers.
+pub const CANCEL_REPLY_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// Checks a client-chosen run id: 1–64 characters of `[A-Za-z0-9._-]`, not starting with a
 /// dot (ids name directories under the data dir).
@@ -112,7 +112,8 @@ impl Coordinator for CoordinatorApi {
         }))
     }
 
-    type WatchRunStream = ReceiverStream<Result<pb::RunEvent, Status>>;
+    type WatchRunStream =
+        std::pin::Pin<Box<dyn Stream<Item = Result<pb::RunEvent, Status>> + Send + 'static>>;
 
     #[tracing::instrument(skip_all, fields(run = %request.get_ref().run_id))]
     async fn watch_run(
@@ -121,28 +122,9 @@ impl Coordinator for CoordinatorApi {
     ) -> Result<Response<Self::WatchRunStream>, Status> {
         let pb::WatchRunRequest { run_id, from_sequence } = request.into_inner();
         let run = self.run(&run_id)?;
-        let (tx, rx) = mpsc::channel(64);
-        tokio::spawn(async move {
-            let mut changed = run.subscribe();
-            let mut next = from_sequence;
-            loop {
-                changed.borrow_and_update();
-                let (events, ended) = run.events_from(next);
-                for e in events {
-                    next = e.sequence + 1;
-                    if tx.send(Ok(e.to_pb(&run.id))).await.is_err() {
-                        return; // the client went away
-                    }
-                }
-                if ended && run.events_from(next).0.is_empty() {
-                    return;
-                }
-                if changed.changed().await.is_err() {
-                    return;
-                }
-            }
-        });
-        Ok(Response::new(ReceiverStream::new(rx)))
+        let id = run.id.clone();
+        let events = run.follow(from_sequence).map(move |e| Ok(e.to_pb(&id)));
+        Ok(Response::new(Box::pin(events)))
     }
 
     #[tracing::instrument(skip_all, fields(run = %request.get_ref().run_id))]
@@ -151,22 +133,7 @@ impl Coordinator for CoordinatorApi {
         request: Request<pb::CancelRunRequest>,
     ) -> Result<Response<pb::Run>, Status> {
         let run = self.run(&request.get_ref().run_id)?;
-        if !run.state().is_terminal() {
-            run.cancel();
-            // Answer with the state the cancel leads to, not the one it interrupts: a run
-            // between or inside job rounds stops within moments. One busy with work that does
-            // not look at the signal (its start-up) is answered with its state after the wait
-            // and stops when that work ends.
-            let mut changed = run.subscribe();
-            let stopped = async {
-                while !run.state().is_terminal() {
-                    if changed.changed().await.is_err() {
-                        break;
-                    }
-                }
-            };
-            let _ = tokio::time::timeout(CANCEL_REPLY_WAIT, stopped).await;
-        }
+        run.cancel_and_wait(CANCEL_REPLY_WAIT).await;
         Ok(Response::new(run.to_pb()))
     }
 

@@ -8,6 +8,7 @@
 //! | `options.rs` | [`RenderOptions`]: sizes, pose spacing, seconds per state |
 //! | `filmstrip.rs` | [`filmstrip`] (and [`svg_still`]): poses every k states, fading, timed |
 //! | `animation.rs` | [`filmstrip_animated`] (and [`svg_animated`]): real-time loop, clock |
+//! | `policy.rs` | [`render_policy`]: a policy's mean rollouts on a task, still and animated |
 //! | `spacing.rs` | [`pose_stride`]: how many states apart the still's poses are |
 //! | `layout.rs` | the page: one scale and x range for every row, rows stacked |
 //! | `scenery.rs` | ground, reference line, distance marks, row labels, header, scale bar |
@@ -20,6 +21,7 @@ mod body;
 mod filmstrip;
 mod layout;
 mod options;
+mod policy;
 mod scenery;
 mod spacing;
 mod strip;
@@ -29,5 +31,6 @@ mod units;
 pub use animation::{filmstrip_animated, svg_animated};
 pub use filmstrip::{filmstrip, svg_still};
 pub use options::RenderOptions;
+pub use policy::{SplitRender, render_policy};
 pub use spacing::pose_stride;
 pub use strip::Strip;
