@@ -153,7 +153,7 @@ async fn browser(dir: &Path) -> (Proc, Client) {
     let caps = json!({
         "goog:chromeOptions": {
             "binary": CHROMIUM,
-            "args": ["--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu", "--window-size=1400,1100"],
+            "args": ["--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu", "--window-size=1400,1500"],
         }
     });
     let caps = caps.as_object().expect("object").clone();

@@ -263,7 +263,7 @@ function robotSplit(split, title) {
   holder.innerHTML = split.animated;
   const svg = holder.querySelector("svg");
   const seconds = loopSeconds(svg);
-  const first = svg.querySelector("animate");
+  const first = svg.querySelector(".robot animate");
   const frames = first ? first.getAttribute("keyTimes").split(";").length : 0;
   holder.dataset.frames = String(frames);
   const slider = el("input", { type: "range", min: 0, max: seconds, step: 0.01, value: 0, class: "time", "data-split": split.split });
