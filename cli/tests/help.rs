@@ -44,6 +44,13 @@ fn every_command_has_help_with_its_flags() {
     ] {
         assert!(coordinator.contains(flag), "coordinator --help lists {flag}");
     }
+    assert!(coordinator.contains("[alias: --dashboard-listen]"), "{coordinator}");
+    assert!(coordinator.contains("[default: 127.0.0.1:9100]"), "the dashboard on loopback");
+    let train = String::from_utf8_lossy(
+        &Command::new(bin).args(["train", "--help"]).output().expect("runs").stdout,
+    )
+    .to_string();
+    assert!(train.contains("--dashboard-listen") && train.contains("[default: 127.0.0.1:0]"));
 }
 
 #[test]

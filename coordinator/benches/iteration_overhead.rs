@@ -16,8 +16,8 @@ mod common;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::checkpoint;
+use cgps_coordinator::jobs::JobBoard;
 use cgps_core::cgps::{Cgps, CgpsConfig};
 use cgps_core::policy::PolicyConfig;
 use common::{SAMPLES, WALKER, bench_checkpoint, scheduler_with_workers, walker_q};

@@ -212,8 +212,10 @@ async fn measure(scheduler: &Scheduler, pids: &[String]) -> Measured {
         let cpu_start: Vec<f64> = pids.iter().map(|p| cpu_seconds_of(p)).collect();
         let faults_start = minor_faults();
         let start = Instant::now();
-        let results =
-            scheduler.run_jobs("bench", &spec, vec![job], &mut cancel, &JobBoard::default()).await.expect("job ran");
+        let results = scheduler
+            .run_jobs("bench", &spec, vec![job], &mut cancel, &JobBoard::default())
+            .await
+            .expect("job ran");
         times.push(start.elapsed().as_secs_f64());
         if k as usize >= WARM_UP {
             for ((sum, p), start) in cpu.iter_mut().zip(pids).zip(&cpu_start) {

@@ -13,8 +13,8 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
-use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::checkpoint;
+use cgps_coordinator::jobs::JobBoard;
 use cgps_core::cgps::{Cgps, CgpsConfig, Evaluation};
 use cgps_core::policy::PolicyConfig;
 use common::{WALKER, bench_checkpoint, peak_rss_mib, scheduler_with_workers, walker_q};

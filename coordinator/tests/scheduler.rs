@@ -10,8 +10,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
-use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::CoordinatorError;
+use cgps_coordinator::jobs::JobBoard;
 use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
@@ -137,8 +137,10 @@ async fn results_come_back_one_per_condition_sorted() {
     let (scheduler, runner, _stop) = setup(Answer::Echo, 2).await;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let jobs = (0..5).map(job).collect();
-    let results =
-        scheduler.run_jobs("r", &Arc::new("{}".into()), jobs, &mut cancel, &JobBoard::default()).await.expect("results");
+    let results = scheduler
+        .run_jobs("r", &Arc::new("{}".into()), jobs, &mut cancel, &JobBoard::default())
+        .await
+        .expect("results");
     assert_eq!(results.iter().map(|r| r.condition).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
     assert_eq!(runner.calls.load(Ordering::SeqCst), 5);
     assert_eq!(scheduler.metrics.jobs_dispatched.get(), 5);
@@ -257,7 +259,13 @@ async fn an_address_that_is_not_a_worker_is_dropped_and_its_job_runs_elsewhere()
     scheduler.pool.register("a-not-a-worker", &not_a_worker().await, 4).expect("register");
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let results = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0), job(1)], &mut cancel, &JobBoard::default())
+        .run_jobs(
+            "r",
+            &Arc::new("{}".into()),
+            vec![job(0), job(1)],
+            &mut cancel,
+            &JobBoard::default(),
+        )
         .await
         .expect("the run goes on without the bad address");
     assert_eq!(results.len(), 2);

@@ -73,16 +73,18 @@ async fn wait_true(browser: &Client, script: &str, timeout: Duration, what: &str
 /// A swimmer config of `train` training and `test` held-out conditions and `iterations`
 /// iterations, from the tiny test run.
 fn swimmer(train: usize, test: usize, iterations: u64) -> String {
-    let mut text = String::from(
-        "[task]\nhorizon = 30\n\n[task.robot]\nkind = \"swimmer\"\n\n",
-    );
+    let mut text = String::from("[task]\nhorizon = 30\n\n[task.robot]\nkind = \"swimmer\"\n\n");
     for i in 0..train {
-        text += &format!("[[task.train]]\ninitial = {{ seed = {}, position_std = 0.05 }}\n\n", i + 1);
+        text +=
+            &format!("[[task.train]]\ninitial = {{ seed = {}, position_std = 0.05 }}\n\n", i + 1);
     }
     for i in 0..test {
-        text += &format!("[[task.test]]\ninitial = {{ seed = {}, position_std = 0.05 }}\n\n", 100 + i);
+        text +=
+            &format!("[[task.test]]\ninitial = {{ seed = {}, position_std = 0.05 }}\n\n", 100 + i);
     }
-    text += &format!("[cgps]\nseed = 7\niterations = {iterations}\nsamples_per_condition = 4\n\n[cgps.policy]\nhidden = [5]\n");
+    text += &format!(
+        "[cgps]\nseed = 7\niterations = {iterations}\nsamples_per_condition = 4\n\n[cgps.policy]\nhidden = [5]\n"
+    );
     text
 }
 
@@ -98,12 +100,14 @@ fn big_run_checkpoint() -> Checkpoint {
         unix_ms: start + sequence,
         kind: EventKind::State { state, message: message.into() },
     };
-    let mut events = vec![state(0, RunState::Pending, "submitted"), state(1, RunState::Running, "started")];
+    let mut events =
+        vec![state(0, RunState::Pending, "submitted"), state(1, RunState::Running, "started")];
     for k in 0..BIG_ITERATIONS {
         let t = k as f64;
         let wiggle = |i: usize| 1.0 + 0.05 * ((t * 0.37 + i as f64 * 1.7).sin());
         let decay = 1.0 + 20.0 * (-t / 60.0).exp();
-        let per = |n: usize, base: f64| (0..n).map(|i| base * decay * wiggle(i)).collect::<Vec<_>>();
+        let per =
+            |n: usize, base: f64| (0..n).map(|i| base * decay * wiggle(i)).collect::<Vec<_>>();
         let record = IterationRecord {
             iteration: k,
             cost_q: per(BIG_CONDITIONS, 40.0),
@@ -126,7 +130,11 @@ fn big_run_checkpoint() -> Checkpoint {
             },
         };
         let sequence = events.len() as u64;
-        events.push(RunEvent { sequence, unix_ms: start + sequence, kind: EventKind::Iteration(record) });
+        events.push(RunEvent {
+            sequence,
+            unix_ms: start + sequence,
+            kind: EventKind::Iteration(record),
+        });
     }
     let last = events.len() as u64;
     events.push(state(last, RunState::Succeeded, "all iterations done"));
@@ -180,7 +188,9 @@ fn post_without_token(addr: &str, path: &str) -> String {
     use std::io::Read as _;
     let mut s = std::net::TcpStream::connect(addr).expect("connect");
     s.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
-    let request = format!("POST {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n");
+    let request = format!(
+        "POST {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+    );
     s.write_all(request.as_bytes()).expect("send");
     let mut response = String::new();
     let _ = s.read_to_string(&mut response);
@@ -192,7 +202,10 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     for tool in [CHROMIUM, CHROMEDRIVER] {
         if !Path::new(tool).exists() {
             let mut err = std::io::stderr().lock();
-            let _ = writeln!(err, "SKIPPED dashboard browser test: {tool} is missing (apt-get install chromium chromium-driver; .ci/run does)");
+            let _ = writeln!(
+                err,
+                "SKIPPED dashboard browser test: {tool} is missing (apt-get install chromium chromium-driver; .ci/run does)"
+            );
             return;
         }
     }
@@ -205,7 +218,9 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     let coordinator =
         Coordinator::start(dir.path(), &data, free_port(), &["--auth-token-file", token_arg], &[]);
     let _workers: Vec<Worker> = (0..2)
-        .map(|_| Worker::start(dir.path(), &coordinator.url, 1, &["--auth-token-file", token_arg], &[]))
+        .map(|_| {
+            Worker::start(dir.path(), &coordinator.url, 1, &["--auth-token-file", token_arg], &[])
+        })
         .collect();
     wait_workers(&coordinator.metrics, 2.0, Duration::from_secs(20));
     let mut c = clients::coordinator(&coordinator.url, Some(TOKEN));
@@ -220,9 +235,21 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     // A wrong token: the form says so, and the API still refuses the page.
     browser.goto(&format!("{base}/")).await.expect("open");
     browser.wait().for_element(Locator::Css("#token")).await.expect("sent to the login form");
-    browser.find(Locator::Css("#token")).await.expect("field").send_keys("wrong-token").await.expect("type");
+    browser
+        .find(Locator::Css("#token"))
+        .await
+        .expect("field")
+        .send_keys("wrong-token")
+        .await
+        .expect("type");
     browser.find(Locator::Css("#sign-in")).await.expect("button").click().await.expect("submit");
-    let said = browser.find(Locator::Css("#login-message")).await.expect("message").text().await.expect("text");
+    let said = browser
+        .find(Locator::Css("#login-message"))
+        .await
+        .expect("message")
+        .text()
+        .await
+        .expect("text");
     assert_eq!(said, "Wrong token.");
     let status = js(&browser, "return fetch('/api/runs').then(r => r.status)").await;
     assert_eq!(status, json!(401), "no data without the token");
@@ -234,83 +261,161 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     assert_ne!(get_run(&mut c, "live").await.state(), pb::RunState::Cancelled);
 
     // The right token: the runs page lists both runs.
-    browser.find(Locator::Css("#token")).await.expect("field").send_keys(TOKEN).await.expect("type");
+    browser
+        .find(Locator::Css("#token"))
+        .await
+        .expect("field")
+        .send_keys(TOKEN)
+        .await
+        .expect("type");
     browser.find(Locator::Css("#sign-in")).await.expect("button").click().await.expect("submit");
     wait_true(&browser, "return !!document.querySelector('#runs tr[data-run=\"live\"]') && !!document.querySelector('#runs tr[data-run=\"big\"]')", Duration::from_secs(10), "the runs page lists the live and the big run").await;
     // Wait for the live run's first iteration, so the page shows its costs.
-    wait_true(&browser, "return fetch('/api/runs/live').then(r => r.json()).then(r => r.completed_iterations >= 1)", Duration::from_secs(60), "the live run finishes an iteration").await;
+    wait_true(
+        &browser,
+        "return fetch('/api/runs/live').then(r => r.json()).then(r => r.completed_iterations >= 1)",
+        Duration::from_secs(60),
+        "the live run finishes an iteration",
+    )
+    .await;
     tokio::time::sleep(Duration::from_millis(2500)).await; // the runs page refreshes every 2 s
     screenshot(&browser, "runs").await;
 
     // The run page: the plotted series gain points as iterations finish.
     browser.goto(&format!("{base}/#/run/live")).await.expect("open the run");
-    wait_true(&browser, "return document.body.dataset.loaded === 'true'", Duration::from_secs(10), "the run page loads").await;
-    let points = "return Chart.getChart(document.getElementById('chart-cost')).data.datasets[0].data.length";
+    wait_true(
+        &browser,
+        "return document.body.dataset.loaded === 'true'",
+        Duration::from_secs(10),
+        "the run page loads",
+    )
+    .await;
+    let points =
+        "return Chart.getChart(document.getElementById('chart-cost')).data.datasets[0].data.length";
     let first = js(&browser, points).await.as_u64().expect("count");
     assert!(first >= 1);
-    wait_true(&browser, &format!("{points} > {first} + 1"), Duration::from_secs(60), "the cost curve gains points").await;
+    wait_true(
+        &browser,
+        &format!("{points} > {first} + 1"),
+        Duration::from_secs(60),
+        "the cost curve gains points",
+    )
+    .await;
     for chart in ["kl", "lambda", "fit", "time"] {
         let n = js(&browser, &format!("return Chart.getChart(document.getElementById('chart-{chart}')).data.datasets[0].data.length")).await;
         assert!(n.as_u64().expect("count") > first, "{chart} gains points too: {n}");
     }
-    let kl_lines = js(&browser, "return Chart.getChart(document.getElementById('chart-kl')).data.datasets.length").await;
+    let kl_lines = js(
+        &browser,
+        "return Chart.getChart(document.getElementById('chart-kl')).data.datasets.length",
+    )
+    .await;
     assert_eq!(kl_lines, json!(2), "one KL line per training condition");
-    wait_true(&browser, "return document.querySelectorAll('#jobs tr[data-condition]').length === 2", Duration::from_secs(5), "the jobs table has both conditions").await;
+    wait_true(
+        &browser,
+        "return document.querySelectorAll('#jobs tr[data-condition]').length === 2",
+        Duration::from_secs(5),
+        "the jobs table has both conditions",
+    )
+    .await;
     let jobs_on_workers = js(&browser, "return fetch('/api/workers').then(r => r.json()).then(ws => { const ids = ws.map(w => w.id); return [...document.querySelectorAll('#jobs tr[data-condition] td:nth-child(2)')].every(td => ids.includes(td.textContent)); })").await;
     assert_eq!(jobs_on_workers, json!(true), "every job names a registered worker");
     let latency = js(&browser, "return window.cgpsDashboard.latencies").await;
     let errors = js(&browser, "return window.cgpsDashboard.errors").await;
     assert_eq!(errors, json!([]), "no script errors");
     screenshot(&browser, "run").await;
-    let latencies: Vec<f64> = latency.as_array().expect("list").iter().filter_map(Value::as_f64).collect();
+    let latencies: Vec<f64> =
+        latency.as_array().expect("list").iter().filter_map(Value::as_f64).collect();
     assert!(!latencies.is_empty(), "live iterations were drawn");
 
     // The robot: the animation has frames, and the slider moves the robot.
     browser.goto(&format!("{base}/#/run/live/robot")).await.expect("open the robot");
-    wait_true(&browser, "return !!document.querySelector('.animation[data-split=\"train\"] svg')", Duration::from_secs(30), "the robot page renders").await;
+    wait_true(
+        &browser,
+        "return !!document.querySelector('.animation[data-split=\"train\"] svg')",
+        Duration::from_secs(30),
+        "the robot page renders",
+    )
+    .await;
     let frames = js(&browser, "return parseInt(document.querySelector('.animation[data-split=\"train\"]').dataset.frames)").await;
     assert!(frames.as_u64().expect("frames") > 10, "frames: {frames}");
-    let at = |t: f64| format!(
+    let at = |t: f64| {
+        format!(
         "const s = document.querySelector('input.time[data-split=\"train\"]'); s.value = {t}; s.dispatchEvent(new Event('input'));
          const l = document.querySelector('.animation[data-split=\"train\"] svg .robot line'); return [l.x1.animVal.value, l.y1.animVal.value];"
-    );
+    )
+    };
     let early = js(&browser, &at(0.0)).await;
     let late = js(&browser, &at(0.25)).await;
     assert_ne!(early, late, "the slider moves the robot");
-    assert!(js(&browser, "return document.querySelectorAll('.still svg').length").await.as_u64() >= Some(2), "a filmstrip per split");
+    assert!(
+        js(&browser, "return document.querySelectorAll('.still svg').length").await.as_u64()
+            >= Some(2),
+        "a filmstrip per split"
+    );
     screenshot(&browser, "robot").await;
 
     // The workers page.
     browser.goto(&format!("{base}/#/workers")).await.expect("open the workers");
-    wait_true(&browser, "return document.querySelectorAll('#workers tr[data-worker]').length === 2", Duration::from_secs(10), "both workers listed").await;
+    wait_true(
+        &browser,
+        "return document.querySelectorAll('#workers tr[data-worker]').length === 2",
+        Duration::from_secs(10),
+        "both workers listed",
+    )
+    .await;
     let done = js(&browser, "return [...document.querySelectorAll('#workers tr[data-worker] td:nth-child(6)')].map(td => parseInt(td.textContent)).reduce((a, b) => a + b, 0)").await;
     assert!(done.as_u64().expect("count") >= 4, "jobs done: {done}");
     screenshot(&browser, "workers").await;
 
     // The policy download and cancel.
     browser.goto(&format!("{base}/#/run/live")).await.expect("open the run");
-    wait_true(&browser, "return document.body.dataset.loaded === 'true'", Duration::from_secs(10), "the run page loads").await;
+    wait_true(
+        &browser,
+        "return document.body.dataset.loaded === 'true'",
+        Duration::from_secs(10),
+        "the run page loads",
+    )
+    .await;
     let policy = js(&browser, "return fetch(document.getElementById('download-policy').href).then(r => r.json()).then(p => Object.keys(p))").await;
     assert!(policy.to_string().contains("format"), "a policy file: {policy}");
     browser.find(Locator::Css("#cancel")).await.expect("cancel").click().await.expect("click");
-    wait_true(&browser, "return document.querySelector('#run-state .state').dataset.state === 'cancelled'", Duration::from_secs(15), "the run page shows the run cancelled").await;
+    wait_true(
+        &browser,
+        "return document.querySelector('#run-state .state').dataset.state === 'cancelled'",
+        Duration::from_secs(15),
+        "the run page shows the run cancelled",
+    )
+    .await;
     assert_eq!(get_run(&mut c, "live").await.state(), pb::RunState::Cancelled);
     screenshot(&browser, "run-cancelled").await;
 
     // The big run: load and redraw times. A query string makes it a fresh page load, so the
     // page's clock starts at navigation.
     browser.goto(&format!("{base}/?big#/run/big")).await.expect("open the big run");
-    wait_true(&browser, "return document.body.dataset.loaded === 'true'", Duration::from_secs(30), "the big run's page loads").await;
+    wait_true(
+        &browser,
+        "return document.body.dataset.loaded === 'true'",
+        Duration::from_secs(30),
+        "the big run's page loads",
+    )
+    .await;
     let stats = js(&browser, "const s = window.cgpsDashboard; return {loaded: s.loadedMs, redraws: s.redraws, points: s.points, events: s.events, errors: s.errors, kl: Chart.getChart(document.getElementById('chart-kl')).data.datasets.length}").await;
     assert_eq!(stats["points"], json!(BIG_ITERATIONS));
     assert_eq!(stats["kl"], json!(BIG_CONDITIONS));
     assert_eq!(stats["errors"], json!([]));
     let loaded = stats["loaded"].as_f64().expect("load time");
-    let redraws: Vec<f64> = stats["redraws"].as_array().expect("list").iter().filter_map(|r| r["ms"].as_f64()).collect();
+    let redraws: Vec<f64> = stats["redraws"]
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter_map(|r| r["ms"].as_f64())
+        .collect();
     let full = *redraws.last().expect("a redraw");
     // Forced redraws of the whole page at full size: what each live event costs.
     let forced = js(&browser, "const t = []; for (let i = 0; i < 5; i++) { const t0 = performance.now(); for (const id of ['cost','kl','lambda','fit','time']) Chart.getChart(document.getElementById('chart-' + id)).update('none'); t.push(performance.now() - t0); } return t").await;
-    let forced: Vec<f64> = forced.as_array().expect("list").iter().filter_map(Value::as_f64).collect();
+    let forced: Vec<f64> =
+        forced.as_array().expect("list").iter().filter_map(Value::as_f64).collect();
     screenshot(&browser, "run-big").await;
     let mut sorted = latencies.clone();
     sorted.sort_by(f64::total_cmp);
@@ -319,7 +424,11 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
                     "load_ms": loaded, "redraws_during_load": redraws.len(), "last_redraw_ms": full, "forced_redraws_ms": forced},
         "live_run": {"publish_to_drawn_ms_median": sorted.get(sorted.len() / 2), "publish_to_drawn_ms_max": sorted.last(), "samples": sorted.len()},
     });
-    std::fs::write(screenshots().join("timings.json"), serde_json::to_string_pretty(&report).expect("json")).expect("timings");
+    std::fs::write(
+        screenshots().join("timings.json"),
+        serde_json::to_string_pretty(&report).expect("json"),
+    )
+    .expect("timings");
     eprintln!("dashboard timings: {report}");
     // Loose bounds, far above what a laptop measures, that a page redrawing every point on
     // every event, or a stream that stalls, would still exceed.

@@ -19,8 +19,8 @@ pub struct Args {
     #[arg(long, default_value = "0.0.0.0:50051")]
     pub listen: SocketAddr,
     /// HTTP address of the web dashboard (at /) and Prometheus `/metrics`. Loopback only by
-    /// default: give an outside address (e.g. 0.0.0.0:9100 for a scraper) to open it
-    /// further; the dashboard's data and actions then need the token, /metrics does not.
+    /// default; give an outside address (e.g. 0.0.0.0:9100 for a scraper) to open it further.
+    /// The dashboard's data and actions need the token when one is set; /metrics never does.
     #[arg(long, visible_alias = "dashboard-listen", default_value = "127.0.0.1:9100")]
     pub metrics_listen: SocketAddr,
     /// Where checkpoints live.

@@ -61,7 +61,10 @@ pub async fn require_token(
         return next.run(request).await;
     }
     tracing::warn!(%peer, path = %request.uri().path(), "refused a dashboard request: missing or wrong token");
-    (StatusCode::UNAUTHORIZED, "missing or wrong token: sign in at /login or send authorization: Bearer <token>\n")
+    (
+        StatusCode::UNAUTHORIZED,
+        "missing or wrong token: sign in at /login or send authorization: Bearer <token>\n",
+    )
         .into_response()
 }
 
@@ -102,10 +105,8 @@ pub async fn login(
         tracing::warn!(%peer, "refused a dashboard sign-in: wrong token");
         return (StatusCode::UNAUTHORIZED, login_html("Wrong token.")).into_response();
     }
-    let cookie = format!(
-        "{COOKIE}={}; HttpOnly; SameSite=Strict; Path=/",
-        hex(form.token.as_bytes())
-    );
+    let cookie =
+        format!("{COOKIE}={}; HttpOnly; SameSite=Strict; Path=/", hex(form.token.as_bytes()));
     ([(header::SET_COOKIE, cookie)], Redirect::to("/")).into_response()
 }
 

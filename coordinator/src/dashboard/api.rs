@@ -144,7 +144,10 @@ pub async fn policy(
     };
     let name = format!("attachment; filename=\"{}-iter{iteration:03}-policy.json\"", run.id);
     Ok((
-        [(header::CONTENT_TYPE, "application/json".to_string()), (header::CONTENT_DISPOSITION, name)],
+        [
+            (header::CONTENT_TYPE, "application/json".to_string()),
+            (header::CONTENT_DISPOSITION, name),
+        ],
         policy.to_bytes(),
     )
         .into_response())

@@ -6,10 +6,10 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use axum::response::{IntoResponse, Response};
-use bytes::Bytes;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use bytes::Bytes;
 use cgps_core::{Problem, Split};
 use cgps_sim::Task;
 use cgps_sim::render::render_policy;

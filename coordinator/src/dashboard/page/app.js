@@ -119,6 +119,8 @@ async function showRun(id) {
   const download = el("a", { id: "download-policy", href: `/api/runs/${encodeURIComponent(id)}/policy`, download: `${id}-policy.json` }, "Download policy");
   const robot = el("a", { id: "robot-link", href: `#/run/${encodeURIComponent(id)}/robot` }, "The robot");
   const message = el("span", { id: "run-message", class: "error" }, run.error || "");
+  const TERMINAL = ["succeeded", "failed", "cancelled"];
+  cancel.hidden = TERMINAL.includes(run.state);
   const verdict = el("p", { id: "verdict", class: "verdict" }, run.verdict || "");
   const canvases = ["cost", "kl", "lambda", "fit", "time"].map((name) => el("canvas", { id: `chart-${name}` }));
   const titles = ["Cost (mean over conditions)", "KL per condition (mean over t)", "λ over conditions and t", "Policy fit loss", "Time per iteration, s"];
@@ -205,6 +207,7 @@ async function showRun(id) {
     if (kind.iteration) onIteration(kind.iteration, e.unix_ms);
     else if (kind.state) {
       badge.replaceChildren(stateBadge(kind.state.state));
+      cancel.hidden = TERMINAL.includes(kind.state.state);
       message.textContent = kind.state.state === "failed" ? kind.state.message : "";
     } else if (kind.verdict) {
       verdict.textContent = "The final policy's task test: see the runs page for the verdict.";
