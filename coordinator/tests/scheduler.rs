@@ -184,7 +184,8 @@ async fn cancel_stops_waiting_for_workers() {
     let (scheduler, _runner, _stop) = setup(Answer::Echo, 0).await;
     let (cancel_tx, mut cancel) = tokio::sync::watch::channel(false);
     let spec = Arc::new(String::from("{}"));
-    let run = scheduler.run_jobs("r", &spec, vec![job(0)], &mut cancel, &JobBoard::default());
+    let board = JobBoard::default();
+    let run = scheduler.run_jobs("r", &spec, vec![job(0)], &mut cancel, &board);
     let canceller = async {
         tokio::time::sleep(Duration::from_millis(100)).await;
         let _ = cancel_tx.send(true);

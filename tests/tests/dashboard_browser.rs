@@ -70,6 +70,13 @@ async fn wait_true(browser: &Client, script: &str, timeout: Duration, what: &str
     }
 }
 
+/// Opens a run page at `url` and waits until it has drawn the run's whole history.
+async fn open_run(browser: &Client, url: &str) {
+    browser.goto(url).await.unwrap_or_else(|e| panic!("open {url}: {e}"));
+    let loaded = "return document.body.dataset.loaded === 'true'";
+    wait_true(browser, loaded, Duration::from_secs(30), &format!("{url} loads")).await;
+}
+
 /// A swimmer config of `train` training and `test` held-out conditions and `iterations`
 /// iterations, from the tiny test run.
 fn swimmer(train: usize, test: usize, iterations: u64) -> String {
@@ -282,14 +289,7 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     screenshot(&browser, "runs").await;
 
     // The run page: the plotted series gain points as iterations finish.
-    browser.goto(&format!("{base}/#/run/live")).await.expect("open the run");
-    wait_true(
-        &browser,
-        "return document.body.dataset.loaded === 'true'",
-        Duration::from_secs(10),
-        "the run page loads",
-    )
-    .await;
+    open_run(&browser, &format!("{base}/#/run/live")).await;
     let points =
         "return Chart.getChart(document.getElementById('chart-cost')).data.datasets[0].data.length";
     let first = js(&browser, points).await.as_u64().expect("count");
@@ -369,14 +369,7 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     screenshot(&browser, "workers").await;
 
     // The policy download and cancel.
-    browser.goto(&format!("{base}/#/run/live")).await.expect("open the run");
-    wait_true(
-        &browser,
-        "return document.body.dataset.loaded === 'true'",
-        Duration::from_secs(10),
-        "the run page loads",
-    )
-    .await;
+    open_run(&browser, &format!("{base}/#/run/live")).await;
     let policy = js(&browser, "return fetch(document.getElementById('download-policy').href).then(r => r.json()).then(p => Object.keys(p))").await;
     assert!(policy.to_string().contains("format"), "a policy file: {policy}");
     browser.find(Locator::Css("#cancel")).await.expect("cancel").click().await.expect("click");
@@ -392,14 +385,7 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
 
     // The big run: load and redraw times. A query string makes it a fresh page load, so the
     // page's clock starts at navigation.
-    browser.goto(&format!("{base}/?big#/run/big")).await.expect("open the big run");
-    wait_true(
-        &browser,
-        "return document.body.dataset.loaded === 'true'",
-        Duration::from_secs(30),
-        "the big run's page loads",
-    )
-    .await;
+    open_run(&browser, &format!("{base}/?big#/run/big")).await;
     let stats = js(&browser, "const s = window.cgpsDashboard; return {loaded: s.loadedMs, redraws: s.redraws, points: s.points, events: s.events, errors: s.errors, kl: Chart.getChart(document.getElementById('chart-kl')).data.datasets.length}").await;
     assert_eq!(stats["points"], json!(BIG_ITERATIONS));
     assert_eq!(stats["kl"], json!(BIG_CONDITIONS));

@@ -7,6 +7,7 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use cgps_core::policy::GaussianMlpPolicy;
 use serde::Serialize;
 
 use super::Dashboard;
@@ -129,6 +130,17 @@ pub async fn cancel(
     Ok(Json(RunSummary::of(&run)))
 }
 
+/// The run's latest policy and the completed iterations it comes from; 409 before the first
+/// iteration has finished.
+pub fn latest_policy(run: &RunHandle) -> Result<(u64, GaussianMlpPolicy), ApiError> {
+    run.status().policy.ok_or_else(|| {
+        ApiError(
+            StatusCode::CONFLICT,
+            format!("run {} has no policy yet (no iteration finished)", run.id),
+        )
+    })
+}
+
 /// `GET /api/runs/{id}/policy`: the latest policy file (the versioned format of
 /// docs/policy-format.md), as a download.
 pub async fn policy(
@@ -136,12 +148,7 @@ pub async fn policy(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let run = find(&dashboard, &id)?;
-    let Some((iteration, policy)) = run.status().policy else {
-        return Err(ApiError(
-            StatusCode::CONFLICT,
-            format!("run {} has no policy yet (no iteration finished)", run.id),
-        ));
-    };
+    let (iteration, policy) = latest_policy(&run)?;
     let name = format!("attachment; filename=\"{}-iter{iteration:03}-policy.json\"", run.id);
     Ok((
         [

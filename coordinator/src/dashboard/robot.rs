@@ -17,7 +17,7 @@ use serde::Serialize;
 use tokio::sync::Mutex;
 
 use super::Dashboard;
-use super::api::{ApiError, find};
+use super::api::{ApiError, find, latest_policy};
 
 /// One split's renders.
 #[derive(Serialize)]
@@ -65,12 +65,7 @@ pub async fn robot(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let run = find(&dashboard, &id)?;
-    let Some((iteration, policy)) = run.status().policy else {
-        return Err(ApiError(
-            StatusCode::CONFLICT,
-            format!("run {} has no policy to render yet (no iteration finished)", run.id),
-        ));
-    };
+    let (iteration, policy) = latest_policy(&run)?;
     let mut runs = dashboard.robot.runs.lock().await;
     if let Some((kept, body)) = runs.get(&run.id).and_then(|e| e.latest.clone())
         && kept == iteration

@@ -42,29 +42,34 @@ function stateBadge(state) {
 
 // ---- runs ----
 
-async function showRuns() {
-  view.replaceChildren(el("h1", {}, "Runs"));
-  const table = el("table", { id: "runs" });
+// A page of one table that `path` fills, refreshed every two seconds: `row` makes a row of
+// one item of the answer.
+async function tablePage(title, id, path, headers, row, empty) {
+  view.replaceChildren(el("h1", {}, title));
+  const table = el("table", { id });
   view.append(table);
   const draw = async () => {
-    const runs = await api("/api/runs");
-    const head = el("tr", {}, ...["run", "state", "iteration", "q's cost", "policy (train)", "policy (held-out)", "verdict", "started"].map((h) => el("th", {}, h)));
-    const rows = runs.map((r) =>
-      el("tr", { "data-run": r.run_id },
-        el("td", {}, el("a", { href: `#/run/${encodeURIComponent(r.run_id)}` }, r.run_id)),
-        el("td", {}, stateBadge(r.state)),
-        el("td", { class: "num" }, `${r.completed_iterations} / ${r.total_iterations}`),
-        el("td", { class: "num" }, fmt(r.cost_q)),
-        el("td", { class: "num" }, fmt(r.cost_policy)),
-        el("td", { class: "num" }, fmt(r.cost_policy_test)),
-        el("td", {}, r.verdict === null ? "–" : (r.solved ? "solves the task" : "fails the task")),
-        el("td", {}, new Date(r.created_unix_ms).toLocaleString())));
-    table.replaceChildren(head, ...rows);
-    if (runs.length === 0) table.append(el("tr", {}, el("td", { colspan: 8 }, "No runs yet.")));
+    const items = await api(path);
+    table.replaceChildren(el("tr", {}, ...headers.map((h) => el("th", {}, h))), ...items.map(row));
+    if (items.length === 0) table.append(el("tr", {}, el("td", { colspan: headers.length }, empty)));
   };
   await draw();
   const timer = setInterval(() => draw().catch(() => {}), 2000);
   leaving.push(() => clearInterval(timer));
+}
+
+function showRuns() {
+  const headers = ["run", "state", "iteration", "q's cost", "policy (train)", "policy (held-out)", "verdict", "started"];
+  return tablePage("Runs", "runs", "/api/runs", headers, (r) =>
+    el("tr", { "data-run": r.run_id },
+      el("td", {}, el("a", { href: `#/run/${encodeURIComponent(r.run_id)}` }, r.run_id)),
+      el("td", {}, stateBadge(r.state)),
+      el("td", { class: "num" }, `${r.completed_iterations} / ${r.total_iterations}`),
+      el("td", { class: "num" }, fmt(r.cost_q)),
+      el("td", { class: "num" }, fmt(r.cost_policy)),
+      el("td", { class: "num" }, fmt(r.cost_policy_test)),
+      el("td", { title: r.verdict || "" }, r.verdict === null ? "–" : (r.solved ? "solves the task" : "fails the task")),
+      el("td", {}, new Date(r.created_unix_ms).toLocaleString())), "No runs yet.");
 }
 
 // ---- one run ----
@@ -333,24 +338,15 @@ async function showRobot(id) {
 
 // ---- workers ----
 
-async function showWorkers() {
-  view.replaceChildren(el("h1", {}, "Workers"));
-  const table = el("table", { id: "workers" });
-  view.append(table);
-  const draw = async () => {
-    const workers = await api("/api/workers");
-    const head = el("tr", {}, ...["worker", "address", "slots", "jobs running", "last heartbeat", "jobs done", "jobs failed", "accepting"].map((h) => el("th", {}, h)));
-    table.replaceChildren(head, ...workers.map((w) => el("tr", { "data-worker": w.id },
+function showWorkers() {
+  const headers = ["worker", "address", "slots", "jobs running", "last heartbeat", "jobs done", "jobs failed", "accepting"];
+  return tablePage("Workers", "workers", "/api/workers", headers, (w) =>
+    el("tr", { "data-worker": w.id },
       el("td", {}, w.id), el("td", {}, w.url),
       el("td", { class: "num" }, w.slots), el("td", { class: "num" }, w.running),
       el("td", { class: "num" }, `${w.last_heartbeat_seconds.toFixed(1)} s ago`),
       el("td", { class: "num" }, w.done), el("td", { class: "num" }, w.failed),
-      el("td", {}, w.accepting ? "yes" : "no"))));
-    if (workers.length === 0) table.append(el("tr", {}, el("td", { colspan: 8 }, "No workers registered.")));
-  };
-  await draw();
-  const timer = setInterval(() => draw().catch(() => {}), 2000);
-  leaving.push(() => clearInterval(timer));
+      el("td", {}, w.accepting ? "yes" : "no")), "No workers registered.");
 }
 
 // ---- routing ----
@@ -358,6 +354,10 @@ async function showWorkers() {
 async function route() {
   for (const stop of leaving) stop();
   leaving = [];
+  // The figures are the new view's (the load time still counts from the document's
+  // navigation).
+  Object.assign(stats, { loadedMs: null, redraws: [], latencies: [], points: 0, events: 0 });
+  delete document.body.dataset.loaded;
   const parts = window.location.hash.replace(/^#\/?/, "").split("/").map(decodeURIComponent);
   try {
     if (parts[0] === "run" && parts[1] && parts[2] === "robot") await showRobot(parts[1]);
