@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use cgps_coordinator::CoordinatorError;
-use cgps_coordinator::jobs::JobBoard;
+use cgps_coordinator::jobs::{JobBoard, JobState};
 use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
@@ -259,19 +259,24 @@ async fn an_address_that_is_not_a_worker_is_dropped_and_its_job_runs_elsewhere()
     // "a-…" sorts before "w0", so the first job goes to it.
     scheduler.pool.register("a-not-a-worker", &not_a_worker().await, 4).expect("register");
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let board = JobBoard::default();
     let results = scheduler
-        .run_jobs(
-            "r",
-            &Arc::new("{}".into()),
-            vec![job(0), job(1)],
-            &mut cancel,
-            &JobBoard::default(),
-        )
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0), job(1)], &mut cancel, &board)
         .await
         .expect("the run goes on without the bad address");
     assert_eq!(results.len(), 2);
     assert_eq!(runner.calls.load(Ordering::SeqCst), 2, "both jobs ran on the real worker");
     assert!(scheduler.metrics.jobs_retried.get() >= 1);
+    // The dashboard's view of it: both jobs done on the real worker, the retried one with its
+    // attempt and the reason; the bad address counted as failing, the worker as doing both.
+    let jobs = board.snapshot().jobs;
+    assert!(jobs.iter().all(|j| j.state == JobState::Done && j.worker == "w0"), "{jobs:?}");
+    let retried: Vec<_> = jobs.iter().filter(|j| j.attempt > 0).collect();
+    assert!(!retried.is_empty() && retried.iter().all(|j| !j.last_error.is_empty()), "{jobs:?}");
+    let views = scheduler.pool.views();
+    let w0 = views.iter().find(|w| w.id == "w0").expect("w0 listed");
+    assert_eq!((w0.tally.done, w0.tally.failed), (2, 0));
+    assert!(views.iter().all(|w| w.id == "w0"), "the bad address was dropped: {views:?}");
 }
 
 #[tokio::test(flavor = "multi_thread")]
