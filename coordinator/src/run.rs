@@ -7,7 +7,7 @@
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use cgps_core::cgps::Cgps;
+use cgps_core::cgps::{Cgps, IterationRecord};
 use cgps_core::policy::GaussianMlpPolicy;
 use cgps_core::verdict::Verdict;
 use cgps_proto::pb;
@@ -42,6 +42,23 @@ impl RunStatus {
             _ => None,
         })
     }
+}
+
+/// What a list of runs shows of one, read without copying its history.
+#[derive(Debug, Clone)]
+pub struct RunGlance {
+    /// The state.
+    pub state: RunState,
+    /// Why it failed (empty otherwise).
+    pub error: String,
+    /// Completed iterations.
+    pub completed_iterations: u64,
+    /// The number of events so far (the next one's sequence).
+    pub next_sequence: u64,
+    /// The latest iteration's record.
+    pub last_iteration: Option<IterationRecord>,
+    /// The verdict, once published.
+    pub verdict: Option<Verdict>,
 }
 
 /// One run.
@@ -100,6 +117,27 @@ impl RunHandle {
     /// A copy of the status.
     pub fn status(&self) -> RunStatus {
         self.lock().clone()
+    }
+
+    /// The state, progress, latest record and verdict.
+    pub fn glance(&self) -> RunGlance {
+        let s = self.lock();
+        RunGlance {
+            state: s.state,
+            error: s.error.clone(),
+            completed_iterations: s.completed_iterations,
+            next_sequence: s.events.len() as u64,
+            last_iteration: s.events.iter().rev().find_map(|e| match &e.kind {
+                EventKind::Iteration(r) => Some(r.clone()),
+                _ => None,
+            }),
+            verdict: s.verdict().cloned(),
+        }
+    }
+
+    /// The latest policy and the number of completed iterations it comes from.
+    pub fn policy(&self) -> Option<(u64, GaussianMlpPolicy)> {
+        self.lock().policy.clone()
     }
 
     /// The state.

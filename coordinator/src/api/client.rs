@@ -143,7 +143,7 @@ impl Coordinator for CoordinatorApi {
         request: Request<pb::GetPolicyRequest>,
     ) -> Result<Response<pb::GetPolicyResponse>, Status> {
         let run = self.run(&request.get_ref().run_id)?;
-        let Some((iteration, policy)) = run.status().policy else {
+        let Some((iteration, policy)) = run.policy() else {
             return Err(Status::failed_precondition(format!(
                 "run {} has no policy yet (no iteration finished)",
                 run.id

@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use super::Dashboard;
 use crate::api::client::{CANCEL_REPLY_WAIT, check_run_id};
-use crate::events::{EventKind, RunState};
+use crate::events::RunState;
 use crate::jobs::JobsSnapshot;
 use crate::run::RunHandle;
 use crate::workers::WorkerView;
@@ -63,32 +63,29 @@ pub struct RunSummary {
 
 impl RunSummary {
     fn of(run: &RunHandle) -> Self {
-        let s = run.status();
-        let last = s.events.iter().rev().find_map(|e| match &e.kind {
-            EventKind::Iteration(r) => Some(r),
-            _ => None,
-        });
-        let verdict = s.verdict();
+        let g = run.glance();
+        let last = g.last_iteration.as_ref();
         Self {
             run_id: run.id.clone(),
-            state: s.state,
-            error: s.error.clone(),
-            completed_iterations: s.completed_iterations,
+            state: g.state,
+            error: g.error,
+            completed_iterations: g.completed_iterations,
             total_iterations: run.config.cgps.iterations,
             created_unix_ms: run.created_unix_ms,
-            next_sequence: s.events.len() as u64,
+            next_sequence: g.next_sequence,
             train_conditions: run.config.task.train.len(),
             test_conditions: run.config.task.test.len(),
             cost_q: last.and_then(|r| mean(&r.cost_q)),
             cost_policy: last.and_then(|r| mean(&r.cost_policy)),
             cost_policy_test: last.and_then(|r| mean(&r.cost_policy_test)),
-            verdict: verdict.map(|v| v.summary()),
-            solved: verdict.map(|v| v.solved()),
+            verdict: g.verdict.as_ref().map(|v| v.summary()),
+            solved: g.verdict.as_ref().map(|v| v.solved()),
         }
     }
 }
 
 /// `GET /api/runs`: every run, newest first.
+#[tracing::instrument(skip_all)]
 pub async fn runs(State(dashboard): State<Dashboard>) -> Json<Vec<RunSummary>> {
     Json(dashboard.runs.list().iter().map(|r| RunSummary::of(r)).collect())
 }
@@ -102,6 +99,7 @@ pub struct RunDetail {
 }
 
 /// `GET /api/runs/{id}`.
+#[tracing::instrument(skip_all, fields(run = %id))]
 pub async fn run(
     State(dashboard): State<Dashboard>,
     Path(id): Path<String>,
@@ -111,6 +109,7 @@ pub async fn run(
 }
 
 /// `GET /api/runs/{id}/jobs`: the current iteration's jobs.
+#[tracing::instrument(skip_all, fields(run = %id))]
 pub async fn jobs(
     State(dashboard): State<Dashboard>,
     Path(id): Path<String>,
@@ -120,6 +119,7 @@ pub async fn jobs(
 
 /// `POST /api/runs/{id}/cancel`: as `CancelRun`, answers with the run once it has stopped
 /// (or after the same wait).
+#[tracing::instrument(skip_all, fields(run = %id))]
 pub async fn cancel(
     State(dashboard): State<Dashboard>,
     Path(id): Path<String>,
@@ -133,7 +133,7 @@ pub async fn cancel(
 /// The run's latest policy and the completed iterations it comes from; 409 before the first
 /// iteration has finished.
 pub fn latest_policy(run: &RunHandle) -> Result<(u64, GaussianMlpPolicy), ApiError> {
-    run.status().policy.ok_or_else(|| {
+    run.policy().ok_or_else(|| {
         ApiError(
             StatusCode::CONFLICT,
             format!("run {} has no policy yet (no iteration finished)", run.id),
@@ -143,6 +143,7 @@ pub fn latest_policy(run: &RunHandle) -> Result<(u64, GaussianMlpPolicy), ApiErr
 
 /// `GET /api/runs/{id}/policy`: the latest policy file (the versioned format of
 /// docs/policy-format.md), as a download.
+#[tracing::instrument(skip_all, fields(run = %id))]
 pub async fn policy(
     State(dashboard): State<Dashboard>,
     Path(id): Path<String>,
@@ -168,16 +169,19 @@ pub struct Session {
 }
 
 /// `GET /api/session` (reached only with the token, when one is set).
+#[tracing::instrument(skip_all)]
 pub async fn session(State(dashboard): State<Dashboard>) -> Json<Session> {
     Json(Session { token_required: dashboard.auth.required() })
 }
 
 /// `GET /api/workers`: the registered workers.
+#[tracing::instrument(skip_all)]
 pub async fn workers(State(dashboard): State<Dashboard>) -> Json<Vec<WorkerView>> {
     Json(dashboard.pool.views())
 }
 
 /// `GET /metrics`: Prometheus text, open like a scrape endpoint (docs/service.md, Security).
+#[tracing::instrument(skip_all)]
 pub async fn metrics(State(dashboard): State<Dashboard>) -> Response {
     (
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],

@@ -60,6 +60,7 @@ fn internal(e: impl std::fmt::Display) -> ApiError {
 }
 
 /// The renders (made now if the run's policy is newer than the kept ones).
+#[tracing::instrument(skip_all, fields(run = %id))]
 pub async fn robot(
     State(dashboard): State<Dashboard>,
     Path(id): Path<String>,

@@ -22,6 +22,7 @@ pub struct From {
 }
 
 /// The stream.
+#[tracing::instrument(skip_all, fields(run = %id))]
 pub async fn events(
     State(dashboard): State<Dashboard>,
     Path(id): Path<String>,

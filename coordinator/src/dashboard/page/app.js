@@ -260,6 +260,10 @@ async function showRun(id) {
 
 // ---- the robot ----
 
+// Whether the viewer paused or scrubbed an animation: a newer policy's renders then wait
+// until they play again, so the robot does not jump under the slider.
+let robotHeld = false;
+
 // An animated SVG's loop length, s: every animation shares one `dur`.
 function loopSeconds(svg) {
   const a = svg.querySelector("animate");
@@ -288,6 +292,7 @@ function robotSplit(split, title) {
   requestAnimationFrame(follow);
   play.addEventListener("click", () => {
     playing = !playing;
+    robotHeld = !playing;
     if (playing) {
       svg.unpauseAnimations();
       requestAnimationFrame(follow);
@@ -296,6 +301,7 @@ function robotSplit(split, title) {
   });
   slider.addEventListener("input", () => {
     playing = false;
+    robotHeld = true;
     svg.pauseAnimations();
     play.textContent = "Play";
     svg.setCurrentTime(parseFloat(slider.value));
@@ -312,9 +318,11 @@ function robotSplit(split, title) {
 }
 
 async function showRobot(id) {
+  robotHeld = false;
   view.replaceChildren(el("h1", {}, `The robot of run `, el("a", { href: `#/run/${encodeURIComponent(id)}` }, id)), el("p", { id: "robot-status" }, "Rendering the latest policy…"));
   let shown = -1;
   const draw = async () => {
+    if (shown >= 0 && robotHeld) return;
     const run = await api(`/api/runs/${encodeURIComponent(id)}`);
     if (run.completed_iterations === shown) return;
     let r;
@@ -332,7 +340,8 @@ async function showRobot(id) {
       ...r.splits.map((s) => robotSplit(s, names[s.split] || s.split)));
   };
   await draw();
-  const timer = setInterval(() => draw().catch(() => {}), 3000);
+  // Each new render simulates every condition on the coordinator: look every 10 s.
+  const timer = setInterval(() => draw().catch(() => {}), 10000);
   leaving.push(() => clearInterval(timer));
 }
 
