@@ -116,7 +116,8 @@ pub fn reflection_v1alpha(
 /// resolves; `render` produces the body. Any other path is 404.
 ///
 /// A hand-written HTTP/1.0-style responder (one request per connection) is enough for a
-/// scrape endpoint and keeps an HTTP framework out of the dependency tree.
+/// worker's scrape endpoint. The coordinator's HTTP port also serves the dashboard (long-lived
+/// event streams, forms, cookies) and uses axum, already in the tree through tonic.
 pub async fn serve_metrics(
     listener: TcpListener,
     render: Arc<dyn Fn() -> String + Send + Sync>,
