@@ -18,6 +18,8 @@ pub enum JobState {
     Done,
     /// It failed the run (an application error, or out of attempts).
     Failed,
+    /// The run stopped (cancelled, failed elsewhere, shut down) before its result came.
+    Stopped,
 }
 
 /// One job of the current iteration.
@@ -111,6 +113,18 @@ impl JobBoard {
         self.set(idx, attempt, None, JobState::Queued);
         if let Some(slot) = self.lock().jobs.get_mut(idx) {
             slot.view.last_error = error.to_string();
+        }
+    }
+
+    /// Marks every job still queued or running as stopped: the run gave up on them.
+    pub fn stop_unfinished(&self) {
+        let mut b = self.lock();
+        let now = Instant::now();
+        for slot in &mut b.jobs {
+            if matches!(slot.view.state, JobState::Queued | JobState::Running) {
+                slot.view.seconds = now.duration_since(slot.since).as_secs_f64();
+                slot.view.state = JobState::Stopped;
+            }
         }
     }
 

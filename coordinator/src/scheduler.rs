@@ -76,10 +76,25 @@ impl Scheduler {
         cancel: &mut watch::Receiver<bool>,
         board: &JobBoard,
     ) -> Result<Vec<TrajectoryResult>, CoordinatorError> {
-        let jobs: Vec<Arc<ValidJob>> = jobs.into_iter().map(Arc::new).collect();
         if let Some(first) = jobs.first() {
             board.start(first.iteration, jobs.iter().map(|j| j.condition));
         }
+        let ran = self.run_all(run_id, task_spec_json, jobs, cancel, board).await;
+        if ran.is_err() {
+            board.stop_unfinished();
+        }
+        ran
+    }
+
+    async fn run_all(
+        &self,
+        run_id: &str,
+        task_spec_json: &Arc<String>,
+        jobs: Vec<ValidJob>,
+        cancel: &mut watch::Receiver<bool>,
+        board: &JobBoard,
+    ) -> Result<Vec<TrajectoryResult>, CoordinatorError> {
+        let jobs: Vec<Arc<ValidJob>> = jobs.into_iter().map(Arc::new).collect();
         let mut results: Vec<Option<TrajectoryResult>> = vec![None; jobs.len()];
         let mut remaining = jobs.len();
         let mut queue: VecDeque<(usize, u32)> = (0..jobs.len()).map(|i| (i, 0)).collect();

@@ -192,6 +192,9 @@ async fn cancel_stops_waiting_for_workers() {
     };
     let (outcome, ()) = tokio::join!(run, canceller);
     assert!(matches!(outcome, Err(CoordinatorError::Cancelled)), "no worker, then cancelled");
+    let jobs = board.snapshot().jobs;
+    assert_eq!(jobs.len(), 1);
+    assert_eq!(jobs[0].state, JobState::Stopped, "the board shows the queued job given up");
 }
 
 /// After a coordinator restart, a worker may still be computing a job of the dead

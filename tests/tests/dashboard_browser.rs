@@ -232,8 +232,8 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     wait_workers(&coordinator.metrics, 2.0, Duration::from_secs(20));
     let mut c = clients::coordinator(&coordinator.url, Some(TOKEN));
     // Long enough that it is still running when the test cancels it.
-    let text = config("swimmer-tiny.toml").replace("iterations = 2", "iterations = 400");
-    assert!(text.contains("iterations = 400"));
+    let text = config("swimmer-tiny.toml").replace("iterations = 2", "iterations = 5000");
+    assert!(text.contains("iterations = 5000"));
     submit(&mut c, "live", &text).await;
     let base = format!("http://{}", coordinator.metrics);
 
@@ -318,8 +318,9 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
         "the jobs table has both conditions",
     )
     .await;
-    let jobs_on_workers = js(&browser, "return fetch('/api/workers').then(r => r.json()).then(ws => { const ids = ws.map(w => w.id); return [...document.querySelectorAll('#jobs tr[data-condition] td:nth-child(2)')].every(td => ids.includes(td.textContent)); })").await;
-    assert_eq!(jobs_on_workers, json!(true), "every job names a registered worker");
+    // A job names its worker once it is sent (a job still queued shows "–").
+    let jobs_on_workers = js(&browser, "return fetch('/api/workers').then(r => r.json()).then(ws => { const ids = ws.map(w => w.id); const named = [...document.querySelectorAll('#jobs tr[data-condition] td:nth-child(2)')].map(td => td.textContent).filter(w => w !== '–'); return named.length > 0 && named.every(w => ids.includes(w)); })").await;
+    assert_eq!(jobs_on_workers, json!(true), "the jobs name registered workers");
     let latency = js(&browser, "return window.cgpsDashboard.latencies").await;
     let errors = js(&browser, "return window.cgpsDashboard.errors").await;
     assert_eq!(errors, json!([]), "no script errors");
@@ -381,6 +382,13 @@ async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancel
     )
     .await;
     assert_eq!(get_run(&mut c, "live").await.state(), pb::RunState::Cancelled);
+    wait_true(
+        &browser,
+        "return document.querySelectorAll('#jobs tr[data-condition]').length === 2 && !document.querySelector('#jobs [data-state=\"running\"], #jobs [data-state=\"queued\"]')",
+        Duration::from_secs(5),
+        "no job of the cancelled run shows as queued or running",
+    )
+    .await;
     screenshot(&browser, "run-cancelled").await;
 
     // The big run: load and redraw times. A query string makes it a fresh page load, so the
