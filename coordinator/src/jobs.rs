@@ -146,3 +146,12 @@ impl JobBoard {
         JobsSnapshot { iteration: b.iteration, jobs }
     }
 }
+
+/// Marks its board's unfinished jobs as stopped when dropped.
+pub struct StopUnfinished<'a>(pub &'a JobBoard);
+
+impl Drop for StopUnfinished<'_> {
+    fn drop(&mut self) {
+        self.0.stop_unfinished();
+    }
+}

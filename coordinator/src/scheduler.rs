@@ -17,7 +17,7 @@ use tonic::Code;
 use tracing::Instrument;
 
 use crate::error::CoordinatorError;
-use crate::jobs::{JobBoard, JobState};
+use crate::jobs::{JobBoard, JobState, StopUnfinished};
 use crate::metrics::Metrics;
 use crate::workers::{Lease, WorkerPool};
 
@@ -79,21 +79,9 @@ impl Scheduler {
         if let Some(first) = jobs.first() {
             board.start(first.iteration, jobs.iter().map(|j| j.condition));
         }
-        let ran = self.run_all(run_id, task_spec_json, jobs, cancel, board).await;
-        if ran.is_err() {
-            board.stop_unfinished();
-        }
-        ran
-    }
-
-    async fn run_all(
-        &self,
-        run_id: &str,
-        task_spec_json: &Arc<String>,
-        jobs: Vec<ValidJob>,
-        cancel: &mut watch::Receiver<bool>,
-        board: &JobBoard,
-    ) -> Result<Vec<TrajectoryResult>, CoordinatorError> {
+        // However this returns (or its future is dropped), no job is left showing as queued or
+        // running; after a full round every job is done and this changes nothing.
+        let _stop = StopUnfinished(board);
         let jobs: Vec<Arc<ValidJob>> = jobs.into_iter().map(Arc::new).collect();
         let mut results: Vec<Option<TrajectoryResult>> = vec![None; jobs.len()];
         let mut remaining = jobs.len();
