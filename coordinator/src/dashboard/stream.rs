@@ -37,9 +37,10 @@ pub async fn events(
         .map(|last| last + 1);
     let from = resumed.unwrap_or(query.from);
     let events = run.follow(from).map(|e| {
+        // An event is plain numbers and text, so this cannot fail today; if a future field
+        // could not be written, the page is told which event and why rather than given a gap.
         let data = serde_json::to_string(&e).unwrap_or_else(|err| {
-            // An event is plain numbers and text; this is only a guard against a future field.
-            format!(r#"{{"sequence":{},"error":"{err}"}}"#, e.sequence)
+            serde_json::json!({"sequence": e.sequence, "error": err.to_string()}).to_string()
         });
         Ok(Event::default().id(e.sequence.to_string()).event("run").data(data))
     });

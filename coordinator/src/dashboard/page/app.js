@@ -208,14 +208,14 @@ async function showRun(id) {
     if (e.sequence <= lastSequence) return; // a reconnect resumes after the last id, but be sure
     lastSequence = e.sequence;
     stats.events += 1;
-    const kind = e.kind;
+    const kind = e.kind || {};
+    if (e.error) message.textContent = `event ${e.sequence}: ${e.error}`;
     if (kind.iteration) onIteration(kind.iteration, e.unix_ms);
     else if (kind.state) {
       badge.replaceChildren(stateBadge(kind.state.state));
       cancel.hidden = TERMINAL.includes(kind.state.state);
       message.textContent = kind.state.state === "failed" ? kind.state.message : "";
     } else if (kind.verdict) {
-      verdict.textContent = "The final policy's task test: see the runs page for the verdict.";
       api(`/api/runs/${encodeURIComponent(id)}`).then((r) => { verdict.textContent = r.verdict || ""; }).catch(() => {});
     }
     schedule();
