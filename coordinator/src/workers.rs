@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use cgps_proto::client::{self, AuthChannel, ClientOptions};
 use cgps_proto::pb::worker_client::WorkerClient;
+use serde::Serialize;
 use tokio::sync::watch;
 
 use crate::metrics::Metrics;
@@ -49,6 +50,8 @@ pub struct WorkerPool {
     // taken, `shares` is taken first.
     shares: Mutex<Shares>,
     workers: Mutex<HashMap<String, Entry>>,
+    // Jobs done and failed per worker id, kept across re-registrations (a std mutex, as above).
+    tallies: Mutex<HashMap<String, Tally>>,
     next_generation: Mutex<u64>,
     changed: watch::Sender<u64>,
     options: ClientOptions,
@@ -115,6 +118,35 @@ impl Drop for Demand {
         self.pool.shares().runs.remove(&self.run_id);
         self.pool.bump();
     }
+}
+
+/// Job attempts a worker has answered, as the scheduler counted them.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Tally {
+    /// Attempts that returned a result.
+    pub done: u64,
+    /// Attempts that failed (an error, a deadline, the worker lost mid-job).
+    pub failed: u64,
+}
+
+/// A registered worker, as the dashboard shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct WorkerView {
+    /// The worker's id.
+    pub id: String,
+    /// The URL jobs are sent to.
+    pub url: String,
+    /// Job slots.
+    pub slots: usize,
+    /// Jobs this coordinator has running there.
+    pub running: usize,
+    /// Whether it takes new jobs (false while it drains).
+    pub accepting: bool,
+    /// Seconds since its last heartbeat (or registration).
+    pub last_heartbeat_seconds: f64,
+    /// Its attempts so far.
+    #[serde(flatten)]
+    pub tally: Tally,
 }
 
 /// One job slot on one worker; dropping it frees the slot.
@@ -195,6 +227,7 @@ impl WorkerPool {
         Arc::new(Self {
             shares: Mutex::new(Shares::default()),
             workers: Mutex::new(HashMap::new()),
+            tallies: Mutex::new(HashMap::new()),
             next_generation: Mutex::new(0),
             changed,
             options,
@@ -320,6 +353,38 @@ impl WorkerPool {
             self.bump();
         }
         gone
+    }
+
+    /// Counts an attempt `worker_id` answered, a result (`done`) or a failure.
+    pub fn tally(&self, worker_id: &str, done: bool) {
+        let mut t = self.tallies.lock().unwrap_or_else(|p| p.into_inner());
+        let t = t.entry(worker_id.to_string()).or_default();
+        if done {
+            t.done += 1;
+        } else {
+            t.failed += 1;
+        }
+    }
+
+    /// Every registered worker, by id.
+    pub fn views(&self) -> Vec<WorkerView> {
+        let tallies = self.tallies.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let now = Instant::now();
+        let mut v: Vec<WorkerView> = self
+            .lock()
+            .iter()
+            .map(|(id, e)| WorkerView {
+                id: id.clone(),
+                url: e.url.clone(),
+                slots: e.max_jobs,
+                running: e.running,
+                accepting: e.accepting && !e.full,
+                last_heartbeat_seconds: now.duration_since(e.last_seen).as_secs_f64(),
+                tally: tallies.get(id).copied().unwrap_or_default(),
+            })
+            .collect();
+        v.sort_by(|a, b| a.id.cmp(&b.id));
+        v
     }
 
     /// Registered workers.

@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use cgps_coordinator::CoordinatorError;
+use cgps_coordinator::jobs::{JobBoard, JobState};
 use cgps_coordinator::metrics::Metrics;
 use cgps_coordinator::scheduler::Scheduler;
 use cgps_coordinator::workers::WorkerPool;
@@ -136,8 +137,10 @@ async fn results_come_back_one_per_condition_sorted() {
     let (scheduler, runner, _stop) = setup(Answer::Echo, 2).await;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let jobs = (0..5).map(job).collect();
-    let results =
-        scheduler.run_jobs("r", &Arc::new("{}".into()), jobs, &mut cancel).await.expect("results");
+    let results = scheduler
+        .run_jobs("r", &Arc::new("{}".into()), jobs, &mut cancel, &JobBoard::default())
+        .await
+        .expect("results");
     assert_eq!(results.iter().map(|r| r.condition).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
     assert_eq!(runner.calls.load(Ordering::SeqCst), 5);
     assert_eq!(scheduler.metrics.jobs_dispatched.get(), 5);
@@ -149,7 +152,7 @@ async fn an_application_error_fails_the_run_without_a_retry() {
     let (scheduler, runner, _stop) = setup(Answer::InvalidTask, 1).await;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let e = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect_err("fails");
     let CoordinatorError::JobFailed { condition, message, .. } = e else {
@@ -167,7 +170,7 @@ async fn a_result_for_another_key_is_dropped_and_the_job_redispatched() {
     let (scheduler, runner, _stop) = setup(Answer::WrongIteration, 1).await;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let e = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect_err("fails");
     assert!(e.to_string().contains("gave up after 3 attempts"), "{e}");
@@ -181,13 +184,17 @@ async fn cancel_stops_waiting_for_workers() {
     let (scheduler, _runner, _stop) = setup(Answer::Echo, 0).await;
     let (cancel_tx, mut cancel) = tokio::sync::watch::channel(false);
     let spec = Arc::new(String::from("{}"));
-    let run = scheduler.run_jobs("r", &spec, vec![job(0)], &mut cancel);
+    let board = JobBoard::default();
+    let run = scheduler.run_jobs("r", &spec, vec![job(0)], &mut cancel, &board);
     let canceller = async {
         tokio::time::sleep(Duration::from_millis(100)).await;
         let _ = cancel_tx.send(true);
     };
     let (outcome, ()) = tokio::join!(run, canceller);
     assert!(matches!(outcome, Err(CoordinatorError::Cancelled)), "no worker, then cancelled");
+    let jobs = board.snapshot().jobs;
+    assert_eq!(jobs.len(), 1);
+    assert_eq!(jobs[0].state, JobState::Stopped, "the board shows the queued job given up");
 }
 
 /// After a coordinator restart, a worker may still be computing a job of the dead
@@ -224,7 +231,7 @@ async fn a_worker_busy_with_a_dead_coordinators_job_is_waited_for() {
     });
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let results = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect("the job runs once the orphan has finished");
     heartbeats.abort();
@@ -255,13 +262,24 @@ async fn an_address_that_is_not_a_worker_is_dropped_and_its_job_runs_elsewhere()
     // "a-…" sorts before "w0", so the first job goes to it.
     scheduler.pool.register("a-not-a-worker", &not_a_worker().await, 4).expect("register");
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
+    let board = JobBoard::default();
     let results = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0), job(1)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0), job(1)], &mut cancel, &board)
         .await
         .expect("the run goes on without the bad address");
     assert_eq!(results.len(), 2);
     assert_eq!(runner.calls.load(Ordering::SeqCst), 2, "both jobs ran on the real worker");
     assert!(scheduler.metrics.jobs_retried.get() >= 1);
+    // The dashboard's view of it: both jobs done on the real worker, the retried one with its
+    // attempt and the reason; the bad address counted as failing, the worker as doing both.
+    let jobs = board.snapshot().jobs;
+    assert!(jobs.iter().all(|j| j.state == JobState::Done && j.worker == "w0"), "{jobs:?}");
+    let retried: Vec<_> = jobs.iter().filter(|j| j.attempt > 0).collect();
+    assert!(!retried.is_empty() && retried.iter().all(|j| !j.last_error.is_empty()), "{jobs:?}");
+    let views = scheduler.pool.views();
+    let w0 = views.iter().find(|w| w.id == "w0").expect("w0 listed");
+    assert_eq!((w0.tally.done, w0.tally.failed), (2, 0));
+    assert!(views.iter().all(|w| w.id == "w0"), "the bad address was dropped: {views:?}");
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -273,7 +291,7 @@ async fn a_job_past_its_deadline_is_retried_without_dropping_the_worker() {
     scheduler.max_attempts = 1;
     let (_keep, mut cancel) = tokio::sync::watch::channel(false);
     let e = scheduler
-        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel)
+        .run_jobs("r", &Arc::new("{}".into()), vec![job(0)], &mut cancel, &JobBoard::default())
         .await
         .expect_err("out of attempts");
     assert!(matches!(e, CoordinatorError::JobFailed { .. }), "{e}");
