@@ -15,7 +15,8 @@
 //! printed and checked against loose bounds. docs/PERFORMANCE.md has the figures.
 //!
 //! Without /usr/bin/chromium or /usr/bin/chromedriver it writes `SKIPPED dashboard browser
-//! test: ...` to stderr and ends; `.ci/run` installs both.
+//! test: ...` to stderr and ends; `.ci/run` installs both and sets `CGPS_REQUIRE_BROWSER=1`,
+//! which makes their absence a failure.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -208,6 +209,10 @@ fn post_without_token(addr: &str, path: &str) -> String {
 async fn dashboard_in_a_real_browser_shows_runs_live_curves_the_robot_and_cancels() {
     for tool in [CHROMIUM, CHROMEDRIVER] {
         if !Path::new(tool).exists() {
+            assert!(
+                std::env::var_os("CGPS_REQUIRE_BROWSER").is_none_or(|v| v != "1"),
+                "the browser is required (CGPS_REQUIRE_BROWSER=1) but {tool} is missing"
+            );
             let mut err = std::io::stderr().lock();
             let _ = writeln!(
                 err,
