@@ -32,20 +32,20 @@ worker_health=(cgps health 127.0.0.1:50052)
 
 usage() { sed -n '2,/^set -euo/p' "$0" | sed '$d; s/^# \{0,1\}//'; }
 
-# Every container gets the token, JSON logs and the log filter, as in compose.
-common_env() {
+# Every container gets the token, JSON logs and the log filter, as in compose (in `env`).
+set_env() {
     [[ -n "${CGPS_AUTH_TOKEN:-}" ]] || die "export CGPS_AUTH_TOKEN first (openssl rand -hex 32)"
-    local env=(-e CGPS_AUTH_TOKEN -e CGPS_LOG_FORMAT=json -e "RUST_LOG=${RUST_LOG:-info}")
+    env=(-e CGPS_AUTH_TOKEN -e CGPS_LOG_FORMAT=json -e "RUST_LOG=${RUST_LOG:-info}")
     [[ -z "${OTEL_EXPORTER_OTLP_ENDPOINT:-}" ]] || env+=(-e OTEL_EXPORTER_OTLP_ENDPOINT)
-    printf '%s\n' "${env[@]}"
 }
 
 # Some hosts (containers among them) refuse podman's default rlimits: try them once, and fall
-# back to limits every host grants.
-ulimits() {
+# back to limits every host grants (in `limits`).
+set_limits() {
+    limits=()
     if [[ -n "${CGPS_PODMAN_ULIMITS:-}" ]]; then
         local u
-        for u in $CGPS_PODMAN_ULIMITS; do printf -- '--ulimit\n%s\n' "$u"; done
+        for u in $CGPS_PODMAN_ULIMITS; do limits+=(--ulimit "$u"); done
         return
     fi
     local out
@@ -54,7 +54,7 @@ ulimits() {
     fi
     grep -q 'setting rlimit' <<< "$out" || die "podman cannot run $image: $out"
     say "this host refuses podman's default rlimits; containers get nofile and nproc 1024"
-    printf -- '--ulimit\n%s\n' nofile=1024:1024 nproc=1024:1024
+    limits=(--ulimit nofile=1024:1024 --ulimit nproc=1024:1024)
 }
 
 wait_healthy() {
@@ -80,9 +80,10 @@ up() {
     done
     [[ "$workers" =~ ^[0-9]+$ ]] || die "--workers must be a number, not $workers"
     pod image exists "$image" || die "no image $image; build it with deploy/image.sh"
+    [[ -z "$(status)" ]] || die "stack $stack has containers already (deploy/podman.sh status); take it down first"
     local env limits
-    mapfile -t env < <(common_env)
-    mapfile -t limits < <(ulimits)
+    set_env
+    set_limits
     pod network exists "$stack" || pod network create "$stack" > /dev/null
     pod volume exists "$stack-data" || pod volume create "$stack-data" > /dev/null
     # The coordinator's health check is the image's HEALTHCHECK; a worker's checks its own
@@ -119,8 +120,8 @@ submit() {
     shift
     [[ -f "$config" ]] || die "no run config $config"
     local env limits
-    mapfile -t env < <(common_env)
-    mapfile -t limits < <(ulimits)
+    set_env
+    set_limits
     # A one-off client: no health check, as compose's `submit` service.
     pod run --rm --no-healthcheck --network "$stack" "${limits[@]}" "${env[@]}" \
         -v "$(cd "$(dirname "$config")" && pwd)/$(basename "$config"):/etc/cgps/run.toml:ro" \
