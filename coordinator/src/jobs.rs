@@ -33,7 +33,8 @@ pub struct JobView {
     pub worker: String,
     /// Where it stands.
     pub state: JobState,
-    /// Seconds since the latest attempt was sent (while running) or how long it took (done).
+    /// For a running job, the seconds since its latest attempt went out; for a done one, how
+    /// long that attempt took.
     pub seconds: f64,
     /// Why the previous attempt failed, if one did.
     pub last_error: String,

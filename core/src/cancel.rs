@@ -4,8 +4,8 @@
 //! threads made for it alone. Their owner gives each of those threads the run's flag
 //! ([`install`], e.g. from a rayon pool's start handler), and raises it to stop them. The long
 //! loops ([`crate::ilqg::optimize`], the policy fit) look at it once per iteration and end with
-//! [`CoreError::Cancelled`]. A thread that was given no flag is never stopped this way, so
-//! every other caller computes exactly as before.
+//! [`CoreError::Cancelled`]. A thread without a flag is never stopped this way, so every other
+//! caller computes exactly as it would without this module.
 
 use std::cell::RefCell;
 use std::sync::Arc;

@@ -86,7 +86,7 @@ pub enum CoreError {
         /// What is wrong with it.
         reason: String,
     },
-    /// The computation was cancelled by its owner (see [`crate::cancel`]).
+    /// The computation's owner raised its cancel flag (see [`crate::cancel`]).
     #[error("cancelled")]
     Cancelled,
     /// Reading or writing a file failed.

@@ -116,17 +116,16 @@ pub async fn policy_bits(c: &mut CoordinatorClient<AuthChannel>, run_id: &str) -
     v.iter().map(|x| x.to_bits()).collect()
 }
 
+/// The live workers the coordinator whose `/metrics` is at `metrics` counts, if it answers.
+pub fn workers_alive(metrics: &str) -> Option<f64> {
+    let m = prometheus::parse(&prometheus::scrape(metrics).ok()?).ok()?;
+    m.value("cgps_workers_alive", &[])
+}
+
 /// Waits until the coordinator whose `/metrics` is at `metrics` counts `n` live workers.
 pub fn wait_workers(metrics: &str, n: f64, timeout: Duration) {
     let deadline = Instant::now() + timeout;
-    loop {
-        if let Ok(text) = prometheus::scrape(metrics)
-            && prometheus::parse(&text)
-                .map(|m| m.value("cgps_workers_alive", &[]) == Some(n))
-                .unwrap_or(false)
-        {
-            return;
-        }
+    while workers_alive(metrics) != Some(n) {
         assert!(Instant::now() < deadline, "{n} workers did not register within {timeout:?}");
         std::thread::sleep(Duration::from_millis(25));
     }

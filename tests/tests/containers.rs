@@ -25,7 +25,7 @@ use cgps_proto::pb;
 use cgps_testkit::procs::{cgps_bin, free_port, repo};
 use cgps_tests::clients::{
     self, get_run, policy_bits, submit, wait_running, wait_workers, watch_all,
-    watch_to_first_iteration,
+    watch_to_first_iteration, workers_alive,
 };
 use cgps_tests::{config, prometheus};
 use serde::Deserialize as _;
@@ -203,11 +203,6 @@ fn retried(metrics: &str) -> f64 {
     m.value("cgps_jobs_retried_total", &[]).expect("retry counter")
 }
 
-fn alive(metrics: &str) -> Option<f64> {
-    let m = prometheus::parse(&prometheus::scrape(metrics).ok()?).ok()?;
-    m.value("cgps_workers_alive", &[])
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn the_image_runs_the_stack_and_survives_kills_restarts_and_disconnects() {
     if let Err(why) = podman_works() {
@@ -367,7 +362,7 @@ async fn the_image_runs_the_stack_and_survives_kills_restarts_and_disconnects() 
     wait_running(&format!("{}:9101", stack.ip(&workers[0])));
     stack.must(&["network", "disconnect", &stack.name, &workers[0]]);
     let deadline = Instant::now() + Duration::from_secs(60);
-    while alive(&metrics) != Some(1.0) {
+    while workers_alive(&metrics) != Some(1.0) {
         assert!(Instant::now() < deadline, "the disconnected worker was never dropped");
         std::thread::sleep(Duration::from_millis(100));
     }

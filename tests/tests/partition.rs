@@ -11,11 +11,13 @@
 use std::io::Write as _;
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use cgps_proto::pb;
 use cgps_testkit::procs::{Proc, cgps_bin};
-use cgps_tests::clients::{self, get_run, policy_bits, submit, wait_running, watch_all};
+use cgps_tests::clients::{
+    self, get_run, policy_bits, submit, wait_running, wait_workers, watch_all, workers_alive,
+};
 use cgps_tests::{config, prometheus};
 
 /// Iterations of each run: enough that the faulted run is still going after both faults and
@@ -126,19 +128,6 @@ fn strings(args: &[&str]) -> Vec<String> {
     args.iter().map(|s| s.to_string()).collect()
 }
 
-fn alive_workers(metrics: &str) -> Option<f64> {
-    let m = prometheus::parse(&prometheus::scrape(metrics).ok()?).ok()?;
-    m.value("cgps_workers_alive", &[])
-}
-
-fn wait_alive(metrics: &str, n: f64, timeout: Duration) {
-    let deadline = Instant::now() + timeout;
-    while alive_workers(metrics) != Some(n) {
-        assert!(Instant::now() < deadline, "{n} workers not alive within {timeout:?}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
     let net = match Net::create() {
@@ -195,7 +184,7 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
         workers.push(spawn_in(ns, "worker", &args, &log));
         worker_metrics.push(wm);
     }
-    wait_alive(&metrics, 2.0, Duration::from_secs(20));
+    wait_workers(&metrics, 2.0, Duration::from_secs(20));
     let mut c = clients::coordinator(&url, None);
     let text = config("swimmer-slow.toml")
         .replace("iterations = 3", &format!("iterations = {ITERATIONS}"));
@@ -212,9 +201,9 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
     wait_running(&worker_metrics[0]);
     net.link(0, false);
     std::thread::sleep(Duration::from_secs(4));
-    assert_eq!(alive_workers(&metrics), Some(1.0), "the cut worker was dropped");
+    assert_eq!(workers_alive(&metrics), Some(1.0), "the cut worker was dropped");
     net.link(0, true);
-    wait_alive(&metrics, 2.0, Duration::from_secs(60));
+    wait_workers(&metrics, 2.0, Duration::from_secs(60));
     // The coordinator cut from every worker, with a job running, for longer than the timeout.
     let running = worker_metrics.iter().position(|m| {
         prometheus::scrape(m)
@@ -230,7 +219,7 @@ async fn partitions_and_heals_leave_the_policy_bitwise_unchanged() {
     net.link(0, false);
     net.link(1, false);
     std::thread::sleep(Duration::from_secs(4));
-    assert_eq!(alive_workers(&metrics), Some(0.0), "every worker was dropped");
+    assert_eq!(workers_alive(&metrics), Some(0.0), "every worker was dropped");
     assert_eq!(get_run(&mut c, "partitioned").await.state(), pb::RunState::Running);
     net.link(0, true);
     net.link(1, true);

@@ -31,7 +31,7 @@ pub struct Run {
     pub seconds: f64,
     /// Whether it was trained now, rather than found finished.
     pub trained: bool,
-    /// Whether it has no finished run and was not trained (`--no-train` trains nothing).
+    /// Whether it has no finished run and this invocation does not train (`--no-train`).
     pub not_run: bool,
     /// Why the run failed, from its last state event, if it did.
     pub failure: Option<String>,
