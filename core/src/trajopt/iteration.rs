@@ -24,14 +24,35 @@ use super::policy_terms::{MonteCarloDraws, PolicySource};
 /// Wall-clock seconds spent in each phase of one iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct TrajOptTimings {
-    /// Both linearizations (dynamics, cost and policy terms), seconds.
+    /// Both linearizations (dynamics, cost and policy terms) and the Lagrangians, seconds.
     pub linearization: f64,
+    /// The finite-difference (or analytic) dynamics part of `linearization`, seconds.
+    pub dynamics_linearization: f64,
+    /// The policy terms μπ_t, μπ_x,t evaluated along a nominal, outside the line search,
+    /// seconds (part of `linearization`).
+    pub policy_terms: f64,
     /// The mean backward pass, including Levenberg–Marquardt retries, seconds.
     pub mean_pass: f64,
-    /// The line search rollouts, seconds.
+    /// The line search: rollouts and their merits, seconds.
     pub line_search: f64,
+    /// The merits of the line search's candidates (cost, policy terms and KL along each
+    /// rollout), seconds (part of `line_search`).
+    pub line_search_merit: f64,
     /// The covariance pass, seconds.
     pub covariance_pass: f64,
+}
+
+/// How many times the work behind each of [`TrajOptTimings`] ran in one iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct TrajOptCounts {
+    /// Dynamics linearizations along a whole nominal: 1, or 2 when the line search moved it.
+    pub linearizations: usize,
+    /// Mean backward passes, counting those stopped by an H that was not positive definite.
+    pub mean_passes: usize,
+    /// Physics steps of the line-search rollouts (a failed rollout counts those it ran).
+    pub line_search_rollout_steps: usize,
+    /// Evaluations of the policy terms along a whole nominal, the line search's included.
+    pub policy_evaluations: usize,
 }
 
 /// What one iteration did.
@@ -59,6 +80,8 @@ pub struct TrajOptReport {
     pub covariance_last_change: f64,
     /// Seconds per phase.
     pub timings: TrajOptTimings,
+    /// How often each phase ran.
+    pub counts: TrajOptCounts,
 }
 
 /// One iteration of Algorithm 2 on q: linearize at q's nominal, mean backward pass with the
@@ -84,9 +107,11 @@ pub fn optimize_iteration(
         check_policy(p, n, m, lambda, horizon)?;
     }
     let mut timings = TrajOptTimings::default();
+    let mut counts = TrajOptCounts { linearizations: 1, ..TrajOptCounts::default() };
     let clock = Instant::now();
     let noise = DMatrix::identity(n, n) * params.noise_variance;
     let lin = linearize(dynamics, q.x_hat(), q.u_hat(), &params.fd, &noise)?;
+    timings.dynamics_linearization += clock.elapsed().as_secs_f64();
     let quad = expand_cost(cost, q.x_hat(), q.u_hat())?;
     let draws = match params.policy_terms {
         PolicyTermsMode::MonteCarlo { samples } if policy.is_some() => {
@@ -99,7 +124,10 @@ pub fn optimize_iteration(
         draws: draws.as_ref(),
         sigma_floor: params.sigma_floor,
     });
+    let policy_clock = Instant::now();
     let terms = source.as_ref().map(|s| s.evaluate(q.x_hat(), q.s_cov())).transpose()?;
+    counts.policy_evaluations += usize::from(terms.is_some());
+    timings.policy_terms += policy_clock.elapsed().as_secs_f64();
     let factors = CovarianceFactors::new(q.a_cov())?;
     let lagrangian_before = lagrangian_with(q, &quad, terms.as_ref(), lambda, &factors);
     timings.linearization += clock.elapsed().as_secs_f64();
@@ -117,12 +145,16 @@ pub fn optimize_iteration(
     let (mut damping_start, mut retries, mut trials) = (0.0, 0, 0);
     let (pass, mean_pass_damping, mut step) = loop {
         let clock = Instant::now();
-        let (pass, damping) =
+        let (pass, damping, passes) =
             regularized_mean_pass(&lin, &quad, q, pull.as_ref(), params, damping_start)?;
         timings.mean_pass += clock.elapsed().as_secs_f64();
+        counts.mean_passes += passes;
         let clock = Instant::now();
         let step = line_search(dynamics, &merit, &pass, &params.alphas, terms.as_ref())?;
         timings.line_search += clock.elapsed().as_secs_f64();
+        timings.line_search_merit += step.merit_seconds;
+        counts.line_search_rollout_steps += step.rollout_steps;
+        counts.policy_evaluations += step.policy_evaluations;
         trials += step.trials;
         retry_damping = retry_damping.max(10.0 * damping);
         let exhausted = retries == params.line_search_retries
@@ -140,8 +172,13 @@ pub fn optimize_iteration(
     let moved = step.alpha > 0.0;
     let (lin, quad, terms) = if moved {
         let lin = linearize(dynamics, &step.x, &step.u, &params.fd, &noise)?;
+        timings.dynamics_linearization += clock.elapsed().as_secs_f64();
+        counts.linearizations += 1;
         let quad = expand_cost(cost, &step.x, &step.u)?;
+        let policy_clock = Instant::now();
         let terms = source.as_ref().map(|s| s.evaluate(&step.x, q.s_cov())).transpose()?;
+        counts.policy_evaluations += usize::from(terms.is_some());
+        timings.policy_terms += policy_clock.elapsed().as_secs_f64();
         (lin, quad, terms)
     } else {
         (lin, quad, terms)
@@ -169,10 +206,15 @@ pub fn optimize_iteration(
         initial: q.initial().clone(),
     })?;
     // Monte-Carlo terms depend on S_t, so the reported L uses the terms at the new S_t.
+    let policy_clock = Instant::now();
     let terms_after = match (&source, &draws) {
-        (Some(s), Some(_)) => Some(s.evaluate(q_new.x_hat(), q_new.s_cov())?),
+        (Some(s), Some(_)) => {
+            counts.policy_evaluations += 1;
+            Some(s.evaluate(q_new.x_hat(), q_new.s_cov())?)
+        }
         _ => terms,
     };
+    timings.policy_terms += policy_clock.elapsed().as_secs_f64();
     let factors_after = CovarianceFactors::new(q_new.a_cov())?;
     let lagrangian_after =
         lagrangian_with(&q_new, &quad, terms_after.as_ref(), lambda, &factors_after);
@@ -190,6 +232,7 @@ pub fn optimize_iteration(
         covariance_max_inner_iterations: cov.max_inner_iterations,
         covariance_last_change: cov.last_change,
         timings,
+        counts,
     };
     Ok((q_new, report))
 }
@@ -244,7 +287,8 @@ pub fn max_entropy_distribution(
 }
 
 /// The mean pass with the damping ν = `damping_start`, grown along
-/// [`TrajOptParams::next_damping`]'s schedule until H + νI is positive definite.
+/// [`TrajOptParams::next_damping`]'s schedule until H + νI is positive definite; with the
+/// number of passes run.
 fn regularized_mean_pass(
     lin: &crate::linear_dynamics::LinearDynamics,
     quad: &crate::quadratic_cost::QuadraticCost,
@@ -252,12 +296,14 @@ fn regularized_mean_pass(
     pull: Option<&PolicyPull<'_>>,
     params: &TrajOptParams,
     damping_start: f64,
-) -> Result<(MeanPass, f64)> {
+) -> Result<(MeanPass, f64, usize)> {
     let mut ws = MeanPassWorkspace::new(q.state_dim(), q.action_dim());
     let mut damping = damping_start;
+    let mut passes = 0;
     loop {
+        passes += 1;
         match mean_pass(lin, quad, q.x_hat(), q.u_hat(), pull, damping, &mut ws) {
-            Ok(pass) => return Ok((pass, damping)),
+            Ok(pass) => return Ok((pass, damping, passes)),
             Err(failure) => {
                 damping = params
                     .next_damping(damping)

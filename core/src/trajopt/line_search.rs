@@ -14,6 +14,8 @@
 //! left out because they only change through relinearization, which the covariance pass
 //! accounts for afterwards.
 
+use std::time::Instant;
+
 use nalgebra::DVector;
 
 use crate::cost::{Cost, trajectory_cost};
@@ -41,6 +43,12 @@ pub struct LineSearchOutcome {
     pub merit_before: f64,
     /// The merit at the accepted nominal.
     pub merit_after: f64,
+    /// Physics steps of the rollouts (a failed rollout counts the steps it ran).
+    pub rollout_steps: usize,
+    /// Evaluations of the policy terms along a candidate.
+    pub policy_evaluations: usize,
+    /// Seconds spent in the candidates' merits.
+    pub merit_seconds: f64,
 }
 
 /// What the merit needs besides the candidate trajectory.
@@ -121,6 +129,9 @@ pub fn line_search(
         u: q.u_hat().to_vec(),
         merit_before,
         merit_after: merit_before,
+        rollout_steps: 0,
+        policy_evaluations: 0,
+        merit_seconds: 0.0,
     };
     for &alpha in alphas {
         outcome.trials += 1;
@@ -129,10 +140,19 @@ pub fn line_search(
         };
         let (x, u) = match rollout(dynamics, q.initial().mean(), q.horizon(), &mut controller) {
             Ok(r) => r,
-            Err(CoreError::Dynamics { .. } | CoreError::NonFinite { .. }) => continue,
+            Err(CoreError::Dynamics { t, .. }) => {
+                outcome.rollout_steps += t + 1;
+                continue;
+            }
+            Err(CoreError::NonFinite { .. }) => continue,
             Err(e) => return Err(e),
         };
-        let value = match merit.evaluate(&x, &u, None, terms_before) {
+        outcome.rollout_steps += q.horizon() - 1;
+        outcome.policy_evaluations += usize::from(merit.policy.is_some());
+        let clock = Instant::now();
+        let value = merit.evaluate(&x, &u, None, terms_before);
+        outcome.merit_seconds += clock.elapsed().as_secs_f64();
+        let value = match value {
             Ok(v) => v,
             Err(CoreError::NonFinite { .. }) => continue,
             Err(e) => return Err(e),

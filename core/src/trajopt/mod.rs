@@ -25,7 +25,9 @@ pub mod policy_terms;
 pub mod q_expansion;
 
 pub use from_policy::policy_distribution;
-pub use iteration::{TrajOptReport, TrajOptTimings, max_entropy_distribution, optimize_iteration};
+pub use iteration::{
+    TrajOptCounts, TrajOptReport, TrajOptTimings, max_entropy_distribution, optimize_iteration,
+};
 pub use lagrangian::{CovarianceGradients, LagrangianParts, gradients, lagrangian};
 pub use params::{PolicyTermsMode, TrajOptParams};
 pub use policy_terms::{MonteCarloDraws, PolicyTerms};

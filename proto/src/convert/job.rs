@@ -10,7 +10,9 @@ use cgps_core::cgps::{
     TrajectoryJob, TrajectoryResult, ValidJob,
 };
 use cgps_core::sampling::SampleSource;
-use cgps_core::trajopt::{LagrangianParts, TrajOptParams, TrajOptReport, TrajOptTimings};
+use cgps_core::trajopt::{
+    LagrangianParts, TrajOptCounts, TrajOptParams, TrajOptReport, TrajOptTimings,
+};
 use serde::{Deserialize, Serialize};
 
 use super::packing::{dim, pack_vectors, unpack_vectors, wire};
@@ -343,6 +345,15 @@ impl From<&TrajOptReport> for pb::TrajOptReport {
                 mean_pass: r.timings.mean_pass,
                 line_search: r.timings.line_search,
                 covariance_pass: r.timings.covariance_pass,
+                dynamics_linearization: r.timings.dynamics_linearization,
+                policy_terms: r.timings.policy_terms,
+                line_search_merit: r.timings.line_search_merit,
+            }),
+            counts: Some(pb::TrajOptCounts {
+                linearizations: wire(r.counts.linearizations),
+                mean_passes: wire(r.counts.mean_passes),
+                line_search_rollout_steps: r.counts.line_search_rollout_steps as u64,
+                policy_evaluations: wire(r.counts.policy_evaluations),
             }),
         }
     }
@@ -353,6 +364,7 @@ impl From<&TrajOptReport> for pb::TrajOptReport {
 impl From<pb::TrajOptReport> for TrajOptReport {
     fn from(r: pb::TrajOptReport) -> Self {
         let t = r.timings.unwrap_or_default();
+        let c = r.counts.unwrap_or_default();
         Self {
             lagrangian_before: r.lagrangian_before.unwrap_or_default().into(),
             lagrangian_after: r.lagrangian_after.unwrap_or_default().into(),
@@ -369,6 +381,15 @@ impl From<pb::TrajOptReport> for TrajOptReport {
                 mean_pass: t.mean_pass,
                 line_search: t.line_search,
                 covariance_pass: t.covariance_pass,
+                dynamics_linearization: t.dynamics_linearization,
+                policy_terms: t.policy_terms,
+                line_search_merit: t.line_search_merit,
+            },
+            counts: TrajOptCounts {
+                linearizations: c.linearizations as usize,
+                mean_passes: c.mean_passes as usize,
+                line_search_rollout_steps: c.line_search_rollout_steps as usize,
+                policy_evaluations: c.policy_evaluations as usize,
             },
         }
     }
