@@ -5,7 +5,10 @@
 //! time is printed: the end-to-end figure) and caches the final checkpoint under
 //! `target/bench-cache/walker-10/`. Every run then resumes that checkpoint for
 //! `WALKER_BENCH_ITERATIONS` (default 3) more iterations in this process, on a pool of
-//! `WALKER_BENCH_THREADS` (default 2) threads, and prints per job:
+//! `WALKER_BENCH_THREADS` (default 2) threads. The jobs run one after another (each one's
+//! linearization in parallel over time steps), so that each job's on-CPU time can be read
+//! off the process: the machine is shared, and on-CPU time leaves out the time other work
+//! held the cores. It prints per job:
 //!
 //! - the dynamics linearizations and their count, the mean passes and their count, the
 //!   line-search rollouts and their count, the policy-term evaluations and their count, the
@@ -13,11 +16,12 @@
 //! - the job's floor: the physics steps it needs (every linearization's finite-difference
 //!   steps, every line-search rollout, every sample rollout) at the per-step cost measured in
 //!   this run, plus its passes at the per-knot cost measured in this run;
-//! - the ratio of the job's time to its floor.
+//! - the ratio of the job's on-CPU time to its floor.
 //!
-//! The iteration's floor is the jobs' floors spread over the threads, the evaluation's
-//! rollouts at the measured per-step cost, and the fit and the duals as they took (they are
-//! not physics; `cargo bench -p cgps-core --bench fit` compares the fit with a peer).
+//! The iteration's floor is the jobs' floors, the evaluation's rollouts at the measured
+//! per-step cost, and the fit and the duals as they took (they are not physics;
+//! `cargo bench -p cgps-core --bench fit` compares the fit with a peer); its ratio is the
+//! iteration's on-CPU time over that floor.
 //!
 //! `cargo bench -p cgps --bench walker_iteration` (`WALKER_BENCH_REFRESH=1` retrains).
 
@@ -27,11 +31,10 @@ use std::time::Instant;
 
 use cgps_coordinator::checkpoint;
 use cgps_coordinator::run_config::RunConfig;
-use cgps_core::cgps::{Cgps, TrajectoryResult, run_job};
+use cgps_core::cgps::{Cgps, run_job};
 use cgps_core::linearize::FdMethod;
 use cgps_core::{Problem, Split};
 use cgps_sim::Task;
-use rayon::prelude::*;
 
 const CONFIG: &str = "configs/walker-10.toml";
 
@@ -43,7 +46,8 @@ fn main() -> anyhow::Result<()> {
     let checkpoint = checkpoint::read(&cached)?;
     let config = RunConfig::parse(&checkpoint.config_toml).map_err(anyhow::Error::msg)?;
     let task = config.task.build()?;
-    let cgps = checkpoint.cgps.ok_or_else(|| anyhow::anyhow!("{}: no run state", cached.display()))?;
+    let cgps =
+        checkpoint.cgps.ok_or_else(|| anyhow::anyhow!("{}: no run state", cached.display()))?;
     let mut cgps = extended(cgps, iterations)?;
     println!(
         "walker-10 from the checkpoint after iteration {} ({}), {iterations} iterations on {threads} threads",
@@ -60,7 +64,7 @@ fn main() -> anyhow::Result<()> {
             step * 1e6
         );
         for _ in 0..iterations {
-            iteration(&mut cgps, &task, step, threads)?;
+            iteration(&mut cgps, &task, step)?;
         }
         Ok(())
     })
@@ -137,17 +141,24 @@ fn thread_cpu_seconds() -> f64 {
         .map_or(f64::NAN, |ns| ns * 1e-9)
 }
 
+/// On-CPU time of all of this process's threads so far, s. The kernel brings a thread's
+/// figure up to date when it stops running, so the caller lets the pool go idle first.
+fn process_cpu_seconds() -> f64 {
+    std::thread::sleep(std::time::Duration::from_millis(3));
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else { return f64::NAN };
+    let ns: u64 = dir
+        .filter_map(|e| std::fs::read_to_string(e.ok()?.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .sum();
+    ns as f64 * 1e-9
+}
+
 /// One iteration, split per job and against its floor.
-fn iteration(cgps: &mut Cgps, task: &Task, step: f64, threads: usize) -> anyhow::Result<()> {
+fn iteration(cgps: &mut Cgps, task: &Task, step: f64) -> anyhow::Result<()> {
     let start = Instant::now();
+    let cpu_start = process_cpu_seconds();
     let k = cgps.iteration();
     let jobs = cgps.jobs()?;
-    let clock = Instant::now();
-    let results: Vec<TrajectoryResult> = jobs
-        .par_iter()
-        .map(|job| run_job(job, task.condition(Split::Train, job.condition)))
-        .collect::<Result<_, _>>()?;
-    let jobs_wall = clock.elapsed().as_secs_f64();
     let fd = match jobs.first().map(|j| &j.work) {
         Some(cgps_core::cgps::JobWork::Optimize(w)) => w.traj_opt.fd.method,
         _ => FdMethod::Central,
@@ -159,62 +170,74 @@ fn iteration(cgps: &mut Cgps, task: &Task, step: f64, threads: usize) -> anyhow:
         FdMethod::Central => 2 * (n + m) + 1,
     } * (horizon - 1);
     let samples = cgps.config().samples_per_condition;
-    println!("\niteration {k}: {:?} differences, T = {horizon}, {samples} samples per condition", fd);
+    println!("\niteration {k}: {fd:?} differences, T = {horizon}, {samples} samples per condition");
     println!(
-        "{:>4} {:>8} {:>14} {:>14} {:>16} {:>14} {:>8} {:>8} {:>8} {:>6}",
-        "job", "total s", "linearize s/#", "mean pass s/#", "line search s/#", "policy s/#",
-        "cov s", "sample s", "floor s", "ratio"
+        "{:>4} {:>7} {:>7} {:>13} {:>13} {:>20} {:>12} {:>6} {:>7} {:>7} {:>6}",
+        "job",
+        "wall s",
+        "CPU s",
+        "linearize s/#",
+        "mean pass s/#",
+        "line search s/#/early",
+        "policy s/#",
+        "cov s",
+        "sample s",
+        "floor s",
+        "ratio"
     );
-    let mut floors = 0.0;
-    for r in &results {
+    let (mut floors, mut results) = (0.0, Vec::new());
+    for job in &jobs {
+        let cpu0 = process_cpu_seconds();
+        let r = run_job(job, task.condition(Split::Train, job.condition))?;
+        let cpu = process_cpu_seconds() - cpu0;
         let report = r.report.as_ref().ok_or_else(|| anyhow::anyhow!("no report"))?;
         let (t, c) = (&report.timings, &report.counts);
-        let physics_steps = c.linearizations * fd_steps
-            + c.line_search_rollout_steps
-            + samples * (horizon - 1);
+        let physics_steps =
+            c.linearizations * fd_steps + c.line_search_rollout_steps + samples * (horizon - 1);
         // The passes are not physics: each counts once, at the time this job's took.
         let passes = t.mean_pass / c.mean_passes.max(1) as f64 + t.covariance_pass;
         let floor = physics_steps as f64 * step + passes;
         floors += floor;
         println!(
-            "{:>4} {:>8.3} {:>8.3}/{:<5} {:>8.3}/{:<5} {:>9.3}/{:<6} {:>8.3}/{:<5} {:>8.3} {:>8.3} {:>8.3} {:>5.2}x",
+            "{:>4} {:>7.3} {:>7.3} {:>7.3}/{:<5} {:>7.3}/{:<5} {:>7.3}/{:<4}/{:<7} {:>6.3}/{:<5} {:>6.3} {:>7.3} {:>7.3} {:>5.2}x",
             r.condition,
             r.timings.total,
+            cpu,
             t.dynamics_linearization,
             c.linearizations,
             t.mean_pass,
             c.mean_passes,
             t.line_search,
             report.line_search_trials,
+            c.line_search_rejected_early,
             t.policy_terms,
             c.policy_evaluations,
             t.covariance_pass,
             r.timings.sampling,
             floor,
-            r.timings.total / floor,
+            cpu / floor,
         );
+        results.push(r);
     }
     let clock = Instant::now();
+    let fit_cpu0 = process_cpu_seconds();
     cgps.apply_results(results)?;
     let fit = cgps.update_policy()?;
-    let fit_s = clock.elapsed().as_secs_f64();
-    let clock = Instant::now();
     cgps.update_duals()?;
-    let duals_s = clock.elapsed().as_secs_f64();
+    let fit_cpu = process_cpu_seconds() - fit_cpu0;
+    let fit_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     let evaluation = cgps.evaluate(task)?;
     let evaluate_s = clock.elapsed().as_secs_f64();
     let conditions = task.num_conditions(Split::Train) + task.num_conditions(Split::Test);
     cgps.finish_iteration(evaluation)?;
     let total = start.elapsed().as_secs_f64();
-    let floor = floors / threads as f64
-        + fit_s
-        + duals_s
-        + (conditions * (horizon - 1)) as f64 * step;
+    let cpu = process_cpu_seconds() - cpu_start;
+    let floor = floors + fit_cpu + (conditions * (horizon - 1)) as f64 * step;
     println!(
-        "iteration {k}: {total:.3} s wall (jobs {jobs_wall:.3}, fit {fit_s:.3} in {} L-BFGS iterations, duals {duals_s:.3}, evaluation {evaluate_s:.3}); floor {floor:.3} s; ratio {:.2}x",
+        "iteration {k}: {total:.3} s wall, {cpu:.3} s on-CPU (fit and duals {fit_s:.3} s wall, {fit_cpu:.3} s on-CPU, {} L-BFGS iterations; evaluation {evaluate_s:.3} s wall); floor {floor:.3} s; ratio {:.2}x",
         fit.iterations,
-        total / floor
+        cpu / floor
     );
     Ok(())
 }

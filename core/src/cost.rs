@@ -60,6 +60,13 @@ pub trait Cost: Send + Sync {
 
     /// ℓ_t and its first and second derivatives at (x, u).
     fn derivatives(&self, t: usize, x: &DVector<f64>, u: &DVector<f64>) -> CostDerivatives;
+
+    /// True when ℓ_t(x, u) ≥ 0 everywhere. Then a partial sum over a trajectory's first steps
+    /// bounds its whole cost from below, which lets the line search reject a candidate as soon
+    /// as that bound exceeds the merit to beat. Default false (no such guarantee).
+    fn non_negative(&self) -> bool {
+        false
+    }
 }
 
 impl<C: Cost + ?Sized> Cost for &C {
@@ -75,6 +82,9 @@ impl<C: Cost + ?Sized> Cost for &C {
     fn derivatives(&self, t: usize, x: &DVector<f64>, u: &DVector<f64>) -> CostDerivatives {
         (**self).derivatives(t, x, u)
     }
+    fn non_negative(&self) -> bool {
+        (**self).non_negative()
+    }
 }
 
 impl<C: Cost + ?Sized> Cost for std::sync::Arc<C> {
@@ -89,6 +99,9 @@ impl<C: Cost + ?Sized> Cost for std::sync::Arc<C> {
     }
     fn derivatives(&self, t: usize, x: &DVector<f64>, u: &DVector<f64>) -> CostDerivatives {
         (**self).derivatives(t, x, u)
+    }
+    fn non_negative(&self) -> bool {
+        (**self).non_negative()
     }
 }
 
@@ -122,5 +135,8 @@ impl<C: Cost> Cost for ScaledCost<C> {
         let mut d = self.inner.derivatives(t, x, u);
         d.scale(self.scale);
         d
+    }
+    fn non_negative(&self) -> bool {
+        self.scale >= 0.0 && self.inner.non_negative()
     }
 }

@@ -29,6 +29,33 @@ pub fn rollout(
     horizon: usize,
     controller: &mut dyn FnMut(usize, &DVector<f64>) -> DVector<f64>,
 ) -> Result<StatesAndActions> {
+    match rollout_until(dynamics, x0, horizon, controller, &mut |_, _, _| false)? {
+        RolloutEnd::Finished(xs, us) => Ok((xs, us)),
+        RolloutEnd::Stopped { t } => unreachable!("a rollout that never stops stopped at {t}"),
+    }
+}
+
+/// How a [`rollout_until`] ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RolloutEnd {
+    /// Every time step ran: the T states and the T actions.
+    Finished(Vec<DVector<f64>>, Vec<DVector<f64>>),
+    /// `stop` asked to end at time step `t`, before its step: t physics steps ran.
+    Stopped {
+        /// The time step whose (x_t, u_t) `stop` saw last.
+        t: usize,
+    },
+}
+
+/// [`rollout`], asking `stop(t, x_t, u_t)` at every time step before stepping; the rollout
+/// ends there when it returns true.
+pub fn rollout_until(
+    dynamics: &dyn Dynamics,
+    x0: &DVector<f64>,
+    horizon: usize,
+    controller: &mut dyn FnMut(usize, &DVector<f64>) -> DVector<f64>,
+    stop: &mut dyn FnMut(usize, &DVector<f64>, &DVector<f64>) -> bool,
+) -> Result<RolloutEnd> {
     let (n, m) = (dynamics.state_dim(), dynamics.action_dim());
     check::vector(|| "x0".into(), x0, n)?;
     if horizon == 0 {
@@ -42,6 +69,9 @@ pub fn rollout(
         crate::cancel::check()?;
         let u = controller(t, &x);
         check::vector(|| format!("controller output u[{t}]"), &u, m)?;
+        if stop(t, &x, &u) {
+            return Ok(RolloutEnd::Stopped { t });
+        }
         if t + 1 < horizon {
             let next = step_checked(dynamics, t, &x, &u)?;
             xs.push(std::mem::replace(&mut x, next));
@@ -50,7 +80,7 @@ pub fn rollout(
         }
         us.push(u);
     }
-    Ok((xs, us))
+    Ok(RolloutEnd::Finished(xs, us))
 }
 
 /// Where the states x_ti ~ q(x_t) come from.

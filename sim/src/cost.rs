@@ -135,6 +135,12 @@ impl Cost for TaskCost {
         p.w_u * u.norm_squared() + p.w_v * ev * ev + p.w_h * eh * eh + p.w_a * x[2] * x[2]
     }
 
+    /// A sum of squares with weights that [`CostParams::validate`] keeps ≥ 0.
+    fn non_negative(&self) -> bool {
+        let p = &self.params;
+        [p.w_u, p.w_v, p.w_h, p.w_a].iter().all(|w| *w >= 0.0)
+    }
+
     fn derivatives(&self, t: usize, x: &DVector<f64>, u: &DVector<f64>) -> CostDerivatives {
         let p = &self.params;
         let mut d = CostDerivatives::zeros(self.n, self.m);

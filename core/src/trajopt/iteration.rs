@@ -49,8 +49,12 @@ pub struct TrajOptCounts {
     pub linearizations: usize,
     /// Mean backward passes, counting those stopped by an H that was not positive definite.
     pub mean_passes: usize,
-    /// Physics steps of the line-search rollouts (a failed rollout counts those it ran).
+    /// Physics steps of the line-search rollouts (a failed or rejected rollout counts those it
+    /// ran).
     pub line_search_rollout_steps: usize,
+    /// Line-search candidates rejected before the end of their rollout (see
+    /// [`super::line_search::line_search`]).
+    pub line_search_rejected_early: usize,
     /// Evaluations of the policy terms along a whole nominal, the line search's included.
     pub policy_evaluations: usize,
 }
@@ -154,6 +158,7 @@ pub fn optimize_iteration(
         timings.line_search += clock.elapsed().as_secs_f64();
         timings.line_search_merit += step.merit_seconds;
         counts.line_search_rollout_steps += step.rollout_steps;
+        counts.line_search_rejected_early += step.rejected_early;
         counts.policy_evaluations += step.policy_evaluations;
         trials += step.trials;
         retry_damping = retry_damping.max(10.0 * damping);

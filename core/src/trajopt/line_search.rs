@@ -21,12 +21,15 @@ use nalgebra::DVector;
 use crate::cost::{Cost, trajectory_cost};
 use crate::dynamics::Dynamics;
 use crate::error::{CoreError, Result};
-use crate::sampling::rollout;
+use crate::sampling::{RolloutEnd, rollout_until};
 use crate::trajectory::TrajectoryDistribution;
 
 use super::backward::MeanPass;
 use super::lagrangian::{CovarianceFactors, kl_step};
 use super::policy_terms::{PolicySource, PolicyTerms};
+
+/// The relative margin above the merit to beat at which a candidate's partial cost rejects it.
+const REJECTION_SLACK: f64 = 1e-9;
 
 /// The accepted step, or α = 0 with the old nominal when no step improved the merit.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,8 +46,11 @@ pub struct LineSearchOutcome {
     pub merit_before: f64,
     /// The merit at the accepted nominal.
     pub merit_after: f64,
-    /// Physics steps of the rollouts (a failed rollout counts the steps it ran).
+    /// Physics steps of the rollouts (a failed or rejected rollout counts the steps it ran).
     pub rollout_steps: usize,
+    /// Candidates rejected before the end of their rollout, their cost so far being already
+    /// above the merit to beat.
+    pub rejected_early: usize,
     /// Evaluations of the policy terms along a candidate.
     pub policy_evaluations: usize,
     /// Seconds spent in the candidates' merits.
@@ -110,9 +116,28 @@ impl Merit<'_> {
     }
 }
 
+impl Merit<'_> {
+    /// Σ_t λ_t KL_t with the action mismatch δ_t = û_t − μπ_t set to zero: the least the
+    /// policy part of the merit can be for any candidate. Only δ_t depends on the candidate
+    /// (μπ_x,t comes from the old nominal, see the module documentation), and it enters KL_t
+    /// as ½ δ_tᵀ A_t⁻¹ δ_t ≥ 0. Zero without a policy.
+    fn kl_floor(&self, terms_before: Option<&PolicyTerms>) -> f64 {
+        let (Some((_, lambda)), Some(terms)) = (&self.policy, terms_before) else { return 0.0 };
+        let q = self.q;
+        (0..q.horizon())
+            .map(|t| {
+                let (a_inv, log_det) = (&self.factors.a_inv[t], self.factors.log_det_a[t]);
+                lambda[t]
+                    * kl_step(&terms.mu[t], &q.big_k()[t], &q.s_cov()[t], a_inv, log_det, terms, t)
+            })
+            .sum()
+    }
+}
+
 /// Tries each α of `alphas` in order from x_0 = the initial mean; accepts the first candidate
 /// whose merit is below the old one. A candidate whose rollout fails in the dynamics or whose
-/// merit is not finite is rejected.
+/// merit is not finite is rejected, and so is one whose cost so far already exceeds the old
+/// merit when the cost is non-negative ([`Cost::non_negative`]): it could not end below it.
 pub fn line_search(
     dynamics: &dyn Dynamics,
     merit: &Merit<'_>,
@@ -130,16 +155,40 @@ pub fn line_search(
         merit_before,
         merit_after: merit_before,
         rollout_steps: 0,
+        rejected_early: 0,
         policy_evaluations: 0,
         merit_seconds: 0.0,
     };
+    // A candidate's merit is bounded from below by the cost of its first steps plus the part
+    // of Σ_t λ_t KL_t that no candidate can change, when ℓ_t ≥ 0: once that bound exceeds the
+    // merit to beat, the candidate is rejected without simulating the rest. The slack covers
+    // the round-off between the bound's KL terms and the merit's, so that every candidate
+    // that would be accepted on its whole rollout still is.
+    let bound = merit.cost.non_negative().then(|| {
+        merit_before - merit.kl_floor(terms_before) + REJECTION_SLACK * (1.0 + merit_before.abs())
+    });
     for &alpha in alphas {
         outcome.trials += 1;
         let mut controller = |t: usize, x: &DVector<f64>| {
             &q.u_hat()[t] + &pass.k[t] * alpha + &pass.big_k[t] * (x - &q.x_hat()[t])
         };
-        let (x, u) = match rollout(dynamics, q.initial().mean(), q.horizon(), &mut controller) {
-            Ok(r) => r,
+        let mut partial = 0.0;
+        let mut stop = |t: usize, x: &DVector<f64>, u: &DVector<f64>| match bound {
+            Some(bound) => {
+                partial += merit.cost.value(t, x, u);
+                partial > bound
+            }
+            None => false,
+        };
+        let end =
+            rollout_until(dynamics, q.initial().mean(), q.horizon(), &mut controller, &mut stop);
+        let (x, u) = match end {
+            Ok(RolloutEnd::Finished(x, u)) => (x, u),
+            Ok(RolloutEnd::Stopped { t }) => {
+                outcome.rollout_steps += t;
+                outcome.rejected_early += 1;
+                continue;
+            }
             Err(CoreError::Dynamics { t, .. }) => {
                 outcome.rollout_steps += t + 1;
                 continue;

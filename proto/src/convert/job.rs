@@ -354,6 +354,7 @@ impl From<&TrajOptReport> for pb::TrajOptReport {
                 mean_passes: wire(r.counts.mean_passes),
                 line_search_rollout_steps: r.counts.line_search_rollout_steps as u64,
                 policy_evaluations: wire(r.counts.policy_evaluations),
+                line_search_rejected_early: wire(r.counts.line_search_rejected_early),
             }),
         }
     }
@@ -390,6 +391,7 @@ impl From<pb::TrajOptReport> for TrajOptReport {
                 mean_passes: c.mean_passes as usize,
                 line_search_rollout_steps: c.line_search_rollout_steps as usize,
                 policy_evaluations: c.policy_evaluations as usize,
+                line_search_rejected_early: c.line_search_rejected_early as usize,
             },
         }
     }
