@@ -172,13 +172,13 @@ fn iteration(cgps: &mut Cgps, task: &Task, step: f64) -> anyhow::Result<()> {
     let samples = cgps.config().samples_per_condition;
     println!("\niteration {k}: {fd:?} differences, T = {horizon}, {samples} samples per condition");
     println!(
-        "{:>4} {:>7} {:>7} {:>13} {:>13} {:>20} {:>12} {:>6} {:>7} {:>7} {:>6}",
+        "{:>4} {:>7} {:>7} {:>13} {:>13} {:>28} {:>12} {:>6} {:>7} {:>7} {:>6}",
         "job",
         "wall s",
         "CPU s",
         "linearize s/#",
         "mean pass s/#",
-        "line search s/#/early",
+        "line search s/#/early/steps",
         "policy s/#",
         "cov s",
         "sample s",
@@ -199,7 +199,7 @@ fn iteration(cgps: &mut Cgps, task: &Task, step: f64) -> anyhow::Result<()> {
         let floor = physics_steps as f64 * step + passes;
         floors += floor;
         println!(
-            "{:>4} {:>7.3} {:>7.3} {:>7.3}/{:<5} {:>7.3}/{:<5} {:>7.3}/{:<4}/{:<7} {:>6.3}/{:<5} {:>6.3} {:>7.3} {:>7.3} {:>5.2}x",
+            "{:>4} {:>7.3} {:>7.3} {:>7.3}/{:<5} {:>7.3}/{:<5} {:>7.3}/{:<3}/{:<3}/{:<6} {:>6.3}/{:<5} {:>6.3} {:>7.3} {:>7.3} {:>5.2}x",
             r.condition,
             r.timings.total,
             cpu,
@@ -210,6 +210,7 @@ fn iteration(cgps: &mut Cgps, task: &Task, step: f64) -> anyhow::Result<()> {
             t.line_search,
             report.line_search_trials,
             c.line_search_rejected_early,
+            c.line_search_rollout_steps,
             t.policy_terms,
             c.policy_evaluations,
             t.covariance_pass,
