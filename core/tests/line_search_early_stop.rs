@@ -1,31 +1,13 @@
 //! A line-search candidate is stopped once its cost so far exceeds the merit to beat, when the
 //! cost is non-negative; every decision, and so the result, is the one of whole rollouts.
 
-use cgps_core::error::Result;
 use cgps_core::rng::{self, StreamPurpose};
 use cgps_core::trajopt::{self, TrajOptParams};
-use cgps_core::{Cost, CostDerivatives, Dynamics};
+use cgps_core::{Cost, CostDerivatives};
 use cgps_testkit::costs::QuadCost;
+use cgps_testkit::systems::Stiff;
 use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
-
-/// x' = x + u − c u³: the local model holds only very close to the nominal, so most
-/// candidates are rejected.
-struct Stiff {
-    c: f64,
-}
-
-impl Dynamics for Stiff {
-    fn state_dim(&self) -> usize {
-        1
-    }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn step(&self, _t: usize, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>> {
-        Ok(DVector::from_element(1, x[0] + u[0] - self.c * u[0].powi(3)))
-    }
-}
 
 /// The same cost, declared non-negative (it is: ½x² + ½u²).
 struct NonNegative(QuadCost);

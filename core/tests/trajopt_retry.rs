@@ -2,42 +2,13 @@
 //! very close to the nominal, the plain Newton step is rejected at every α, and a retry with a
 //! larger μ finds a shorter step that lowers the cost on the real dynamics.
 
-use cgps_core::Dynamics;
-use cgps_core::error::Result;
 use cgps_core::rng::{self, StreamPurpose};
 use cgps_core::trajectory_cost;
 use cgps_core::trajopt::{self, TrajOptParams};
 use cgps_testkit::costs::QuadCost;
+use cgps_testkit::systems::Stiff;
 use cgps_testkit::trajectories::open_loop_q;
 use nalgebra::{DMatrix, DVector};
-
-/// x' = x + u − c u³: f_u = 1 at u = 0, but the cubic term takes over beyond |u| ≈ 1/√c.
-struct Stiff {
-    c: f64,
-}
-
-impl Dynamics for Stiff {
-    fn state_dim(&self) -> usize {
-        1
-    }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn step(&self, _t: usize, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>> {
-        Ok(DVector::from_element(1, x[0] + u[0] - self.c * u[0].powi(3)))
-    }
-    fn jacobians(
-        &self,
-        _t: usize,
-        _x: &DVector<f64>,
-        u: &DVector<f64>,
-    ) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
-        Some((
-            DMatrix::identity(1, 1),
-            DMatrix::from_element(1, 1, 1.0 - 3.0 * self.c * u[0] * u[0]),
-        ))
-    }
-}
 
 #[test]
 fn a_rejected_newton_step_is_retried_with_a_larger_mu_and_then_improves_the_cost() {

@@ -5,7 +5,7 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`reference`] | the finite-horizon LQR Riccati recursion, closed-loop covariance propagation, a trajectory's cost |
-//! | [`systems`] | pendulum, coupled nonlinear, linear and failing dynamics |
+//! | [`systems`] | pendulum, coupled nonlinear, linear, stiff and failing dynamics |
 //! | [`costs`] | a quadratic cost with cross term and targets, the pendulum swing-up cost |
 //! | [`random`] | seeded pseudo-random matrices, SPD matrices and linear systems |
 //! | [`trajectories`] | valid q(τ): around an open-loop rollout, or of any size with every entry set |

@@ -178,3 +178,34 @@ impl Dynamics for Exploding {
         Ok(DVector::from_vec(vec![x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]]))
     }
 }
+
+/// x' = x + u − c u³ (1 state, 1 action): f_u = 1 at u = 0, but the cubic term takes over
+/// beyond |u| ≈ 1/√c, so the local model holds only very close to the nominal and a line
+/// search rejects most steps.
+pub struct Stiff {
+    /// The cubic coefficient c.
+    pub c: f64,
+}
+
+impl Dynamics for Stiff {
+    fn state_dim(&self) -> usize {
+        1
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn step(&self, _t: usize, x: &DVector<f64>, u: &DVector<f64>) -> Result<DVector<f64>> {
+        Ok(DVector::from_element(1, x[0] + u[0] - self.c * u[0].powi(3)))
+    }
+    fn jacobians(
+        &self,
+        _t: usize,
+        _x: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+        Some((
+            DMatrix::identity(1, 1),
+            DMatrix::from_element(1, 1, 1.0 - 3.0 * self.c * u[0] * u[0]),
+        ))
+    }
+}
